@@ -1,0 +1,210 @@
+"""An agent for use outside the simulator: model + back-end + policy + preference.
+
+A robot loop calls :meth:`Agent.decide` with the contexts its sensor reads at
+each site, goes to the chosen site, and reports the outcome with
+:meth:`Agent.observe`. The scientist may change the preference at any time
+(:meth:`Agent.set_preference`). The state (beliefs, counts, rewards,
+preference, hyperparameters) is saved to netCDF and loaded back; no pickle.
+"""
+
+import json
+from dataclasses import asdict
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import xarray as xr
+
+from bandits.policies import POLICIES, make_policy
+from bandits.policies.base import DecisionView
+from bandits.preferences import target_preference, validate_preference
+from inference.backend import get_backend
+from inference.belief import GaussianBelief, prior_belief
+from inference.validation import check_context, check_outcome
+
+
+def _policy_name(policy) -> str:
+    for name, cls in POLICIES.items():
+        if type(policy) is cls:
+            return name
+    raise ValueError(f"policy {policy!r} is not one of the registered policies {', '.join(POLICIES)}")
+
+
+class Agent:
+    """A contextual-bandit agent over K arms with a softmax outcome model.
+
+    Parameters
+    ----------
+    n_arms, n_features : int
+        K and C.
+    label_names : sequence of str
+        The F outcome labels.
+    policy : str or policy object
+        A name of :data:`bandits.policies.POLICIES` or a policy instance.
+        The oracle needs the true parameters and cannot run here.
+    preference : str, int or array, optional
+        A label name or index (0.8 on it, the rest shared) or a full vector.
+        Defaults to the first label.
+    backend : str
+        Inference back-end name (see :func:`inference.get_backend`).
+    prior_mean, prior_var : float
+        The prior ``N(prior_mean 1, prior_var I)`` of every arm.
+
+    Examples
+    --------
+    >>> import jax, numpy as np
+    >>> agent = Agent(3, 2, ["a", "b", "c"], policy="aif", preference="c")
+    >>> x = np.array([[0.1, 0.2], [1.0, -1.0], [0.0, 0.5]])
+    >>> arm = agent.decide(jax.random.PRNGKey(0), x)
+    >>> agent.observe(arm, x[arm], 2)
+    >>> int(agent.counts.sum())
+    1
+    """
+
+    def __init__(
+        self,
+        n_arms: int,
+        n_features: int,
+        label_names,
+        policy="aif",
+        preference=None,
+        *,
+        backend: str = "laplace",
+        prior_mean: float = 0.5,
+        prior_var: float = 5.0,
+    ):
+        self.label_names = tuple(label_names)
+        self.n_arms, self.n_features = int(n_arms), int(n_features)
+        self.policy = make_policy(policy) if isinstance(policy, str) else policy
+        self.policy_name = _policy_name(self.policy)
+        if self.policy_name == "oracle":
+            raise ValueError("the oracle needs the true parameters; it runs only in the simulator")
+        self.backend_name = backend
+        self._backend = get_backend(backend)
+        self.prior_mean, self.prior_var = float(prior_mean), float(prior_var)
+        prior = prior_belief(n_features, self.n_outcomes, prior_mean=prior_mean, prior_var=prior_var, n_arms=n_arms)
+        self.state = self._backend.init(prior)
+        self.counts = np.zeros(n_arms, dtype=np.int64)
+        self.reward_sums = np.zeros(n_arms)
+        self.last_info = None
+        self.set_preference(0 if preference is None else preference)
+        self._select = jax.jit(self.policy.select)
+        self._update = jax.jit(self._backend.update)
+
+    @property
+    def n_outcomes(self) -> int:
+        return len(self.label_names)
+
+    @property
+    def belief(self):
+        """The current belief per arm (stacked over K)."""
+        return self._backend.belief(self.state)
+
+    @property
+    def target(self) -> int:
+        return int(np.argmax(self.preference))
+
+    def set_preference(self, preference) -> None:
+        """Set the preference: a label name, a label index, or a distribution over labels.
+
+        Raises
+        ------
+        ValueError
+            For an unknown label or a vector that is not a distribution.
+        """
+        if isinstance(preference, str):
+            if preference not in self.label_names:
+                raise ValueError(f"no label {preference!r}; labels are {', '.join(self.label_names)}")
+            preference = self.label_names.index(preference)
+        if np.ndim(preference) == 0:
+            preference = target_preference(int(preference), self.n_outcomes)
+        self.preference = validate_preference(preference, self.n_outcomes)
+
+    def decide(self, key, contexts) -> int:
+        """Choose an arm given the contexts ``(K, C)`` that the sites show now."""
+        contexts = jnp.asarray(contexts, dtype=self.belief.mean.dtype)
+        check_context(contexts, self.n_features, name="contexts", batch_shape=(self.n_arms,))
+        view = DecisionView(
+            contexts=contexts,
+            belief=self.belief,
+            preference=jnp.asarray(self.preference, contexts.dtype),
+            target=jnp.asarray(self.target),
+            counts=jnp.asarray(self.counts),
+            reward_sums=jnp.asarray(self.reward_sums, contexts.dtype),
+            step=jnp.asarray(int(self.counts.sum())),
+            true_psi=jnp.full((self.n_arms,), jnp.nan, contexts.dtype),
+        )
+        arm, self.last_info = self._select(key, view)
+        return int(arm)
+
+    def observe(self, arm: int, context, outcome: int, key=None) -> None:
+        """Update arm ``arm``'s belief with ``outcome`` seen at ``context``.
+
+        The reward (outcome equals the current target) enters the running
+        statistics that the classic policies use.
+        """
+        if not 0 <= int(arm) < self.n_arms:
+            raise ValueError(f"arm must be in 0..{self.n_arms - 1}, got {arm}")
+        context = jnp.asarray(context, dtype=self.belief.mean.dtype)
+        check_context(context, self.n_features)
+        check_outcome(outcome, self.n_outcomes)
+        key = jax.random.PRNGKey(0) if key is None else key
+        arm_state = jax.tree.map(lambda a: a[arm], self.state)
+        new = self._update(key, arm_state, context, jnp.asarray(outcome))
+        self.state = jax.tree.map(lambda a, b: a.at[arm].set(b), self.state, new)
+        self.counts[arm] += 1
+        self.reward_sums[arm] += float(int(outcome) == self.target)
+
+    def to_dataset(self) -> xr.Dataset:
+        """The agent's state as an xarray Dataset (dims ``arm, coef, coef2, outcome``)."""
+        belief = self.belief
+        if not isinstance(belief, GaussianBelief):
+            raise ValueError("only Gaussian beliefs can be saved so far")
+        config = {
+            "policy": self.policy_name,
+            "policy_params": asdict(self.policy),
+            "backend": self.backend_name,
+            "prior_mean": self.prior_mean,
+            "prior_var": self.prior_var,
+            "n_features": self.n_features,
+        }
+        return xr.Dataset(
+            {
+                "mean": (("arm", "coef"), np.asarray(belief.mean)),
+                "cov": (("arm", "coef", "coef2"), np.asarray(belief.cov)),
+                "counts": ("arm", self.counts),
+                "reward_sums": ("arm", self.reward_sums),
+                "preference": ("outcome", self.preference),
+            },
+            coords={"outcome": list(self.label_names), "arm": np.arange(self.n_arms)},
+            attrs={"aif_cmab_agent": json.dumps(config)},
+        )
+
+    def save(self, path) -> None:
+        """Write the state to netCDF (netCDF4 engine)."""
+        self.to_dataset().to_netcdf(path, engine="netcdf4")
+
+    @classmethod
+    def load(cls, path) -> "Agent":
+        """Rebuild an agent saved with :meth:`save`."""
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            ds = ds.load()
+        if "aif_cmab_agent" not in ds.attrs:
+            raise ValueError(f"{path} is not an aif-cmab agent file")
+        config = json.loads(ds.attrs["aif_cmab_agent"])
+        agent = cls(
+            ds.sizes["arm"],
+            config["n_features"],
+            [str(v) for v in ds["outcome"].values],
+            policy=make_policy(config["policy"], **config["policy_params"]),
+            preference=ds["preference"].values,
+            backend=config["backend"],
+            prior_mean=config["prior_mean"],
+            prior_var=config["prior_var"],
+        )
+        agent.state = agent._backend.init(
+            GaussianBelief(jnp.asarray(ds["mean"].values), jnp.asarray(ds["cov"].values))
+        )
+        agent.counts = ds["counts"].values.astype(np.int64)
+        agent.reward_sums = ds["reward_sums"].values.astype(float)
+        return agent

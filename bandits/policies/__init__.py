@@ -1,0 +1,69 @@
+"""Arm-selection policies: strategy objects with a pure ``select(key, view)``.
+
+CLI names: ``aif``, ``ts``, ``ucb``, ``egreedy``, ``softmax``, ``oracle``.
+"""
+
+from bandits.policies.active_inference import ActiveInference
+from bandits.policies.base import DecisionView, PolicyInfo
+from bandits.policies.boltzmann import Boltzmann
+from bandits.policies.epsilon_greedy import EpsilonGreedy
+from bandits.policies.oracle import Oracle
+from bandits.policies.thompson import ThompsonSampling
+from bandits.policies.ucb import UCB
+
+#: CLI name -> policy class with the paper's hyperparameters as defaults.
+POLICIES = {
+    "aif": ActiveInference,
+    "ts": ThompsonSampling,
+    "ucb": UCB,
+    "egreedy": EpsilonGreedy,
+    "softmax": Boltzmann,
+    "oracle": Oracle,
+}
+
+
+def make_policy(name: str, **hyperparameters):
+    """Build the policy called ``name`` (see :data:`POLICIES`).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name; the message lists the known ones.
+    """
+    if name not in POLICIES:
+        raise ValueError(f"unknown policy {name!r}; choose from {', '.join(POLICIES)}")
+    return POLICIES[name](**hyperparameters)
+
+
+def parse_policies(spec: str) -> list[str]:
+    """Split a comma-separated list of policy names and check each one.
+
+    Raises
+    ------
+    ValueError
+        For an empty list, an unknown name or a repeated name.
+    """
+    names = [s.strip() for s in spec.split(",") if s.strip()]
+    if not names:
+        raise ValueError("no policy given; choose from " + ", ".join(POLICIES))
+    for name in names:
+        if name not in POLICIES:
+            raise ValueError(f"unknown policy {name!r}; choose from {', '.join(POLICIES)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"policy listed twice in {spec!r}")
+    return names
+
+
+__all__ = [
+    "POLICIES",
+    "ActiveInference",
+    "Boltzmann",
+    "DecisionView",
+    "EpsilonGreedy",
+    "Oracle",
+    "PolicyInfo",
+    "ThompsonSampling",
+    "UCB",
+    "make_policy",
+    "parse_policies",
+]

@@ -1,0 +1,23 @@
+"""The best-fit oracle: knows ``Theta*`` and picks ``argmax_k p(f_p | Theta*_k, x_k)``.
+
+Its pseudo-regret is zero by definition; it sets the reference of the
+realised regret. It reads ``view.true_psi``, which only a simulation provides.
+"""
+
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+
+from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, sample_arm
+
+
+@dataclass(frozen=True)
+class Oracle:
+    """Best-fit optimal selection (needs the simulator's ``true_psi``)."""
+
+    uses_belief = False
+
+    def select(self, key, view: DecisionView):
+        probs = argmax_set(view.true_psi)
+        nan = jnp.full_like(probs, jnp.nan)
+        return sample_arm(key, probs), PolicyInfo(probs, nan, nan, nan)

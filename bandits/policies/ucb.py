@@ -1,0 +1,35 @@
+"""UCB1 on each arm's empirical mean reward.
+
+.. math::
+
+    a_t = \\arg\\max_k \\; \\hat\\mu_k + c \\sqrt{\\ln t / n_k},
+
+with ``t`` the number of decisions so far (at least 1) and arms never chosen
+first (score ``+inf``). Ties are broken uniformly at random.
+"""
+
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+
+from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, empirical_means, sample_arm
+
+
+@dataclass(frozen=True)
+class UCB:
+    """Upper confidence bound with exploration weight ``c`` (paper: 0.8)."""
+
+    c: float = 0.8
+    uses_belief = False
+
+    def __post_init__(self):
+        if not self.c >= 0:
+            raise ValueError(f"c must be non-negative, got {self.c}")
+
+    def select(self, key, view: DecisionView):
+        t = jnp.maximum(view.step, 1).astype(view.reward_sums.dtype)
+        bonus = self.c * jnp.sqrt(jnp.log(t) / jnp.maximum(view.counts, 1))
+        score = jnp.where(view.counts > 0, empirical_means(view) + bonus, jnp.inf)
+        probs = argmax_set(score)
+        nan = jnp.full_like(probs, jnp.nan)
+        return sample_arm(key, probs), PolicyInfo(probs, nan, nan, nan)

@@ -1,0 +1,145 @@
+"""Experiment results as an xarray Dataset, written to and read from netCDF.
+
+Dims (DESIGN.md section 2): ``policy, run, step, arm, outcome``. Variables:
+
+- ``choice, observed, reward`` (policy, run, step): the decisions, the label
+  observed at the chosen arm, and the reward (observed == target). The
+  observed label is called ``observed`` because ``outcome`` is the dimension
+  of the F labels (xarray cannot hold a variable and a dimension of one name);
+- ``target`` (step), ``preference`` (step, outcome): the preference schedule;
+- ``psi`` (run, step, arm): ``p(f_p | Theta*_k, x_{k,t})``, shared by all policies;
+- ``regret, cumulative_regret`` (policy, run, step): pseudo-regret;
+- ``realized_regret`` (policy, run, step): cumulative oracle reward minus the policy's;
+- ``efe, risk, ambiguity, action_prob`` (policy, run, step, arm): NaN where a
+  policy does not compute them.
+
+``attrs`` hold the config, seed, package versions and the instance provenance
+as JSON strings, so the file stays netCDF-safe.
+"""
+
+import json
+import os
+import tempfile
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from evaluation.metrics import oracle_reward, pseudo_regret
+
+_PACKAGES = ("aif-cmab", "jax", "jaxlib", "numpyro", "numpy", "xarray", "arviz", "netCDF4")
+
+
+def package_versions() -> dict:
+    """Versions of the packages that produced a result."""
+    out = {}
+    for name in _PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def to_dataset(instance, draws, results: dict, preferences, targets, config, extra_attrs=None) -> xr.Dataset:
+    """Assemble the results of :func:`evaluation.runner.run_experiment` into a Dataset."""
+    names = list(results)
+    psi = np.asarray(draws.psi)
+    outcomes_all = np.asarray(draws.outcomes)
+    stack = lambda f: np.stack([f(results[n]) for n in names])  # noqa: E731
+    choice = stack(lambda r: r.choice).astype(np.int32)
+    reward = stack(lambda r: r.reward).astype(float)
+    regret = pseudo_regret(psi[None], choice)
+    best_reward = oracle_reward(psi, outcomes_all, np.asarray(targets)[None, :])
+    dims3 = ("policy", "run", "step")
+    dims4 = dims3 + ("arm",)
+    data = {
+        "choice": (dims3, choice),
+        "observed": (dims3, stack(lambda r: r.outcome).astype(np.int32)),
+        "reward": (dims3, reward),
+        "target": ("step", np.asarray(targets, dtype=np.int32)),
+        "preference": (("step", "outcome"), np.asarray(preferences, dtype=float)),
+        "psi": (("run", "step", "arm"), psi),
+        "regret": (dims3, regret),
+        "cumulative_regret": (dims3, np.cumsum(regret, axis=-1)),
+        "realized_regret": (dims3, np.cumsum(best_reward[None] - reward, axis=-1)),
+        "efe": (dims4, stack(lambda r: r.info.efe)),
+        "risk": (dims4, stack(lambda r: r.info.risk)),
+        "ambiguity": (dims4, stack(lambda r: r.info.ambiguity)),
+        "action_prob": (dims4, stack(lambda r: r.info.action_probs)),
+        "compile_seconds": ("policy", np.array([results[n].compile_seconds for n in names])),
+        "run_seconds": ("policy", np.array([results[n].run_seconds for n in names])),
+    }
+    ds = xr.Dataset(
+        data,
+        coords={
+            "policy": names,
+            "run": np.arange(choice.shape[1]),
+            "step": np.arange(choice.shape[2]),
+            "arm": list(instance.site_names),
+            "outcome": list(instance.label_names),
+        },
+    )
+    ds["target_name"] = ("step", np.asarray(instance.label_names)[np.asarray(targets)])
+    ds["regret"].attrs["long_name"] = "pseudo-regret psi*_t - psi_{a_t,t}"
+    ds["realized_regret"].attrs["long_name"] = "cumulative oracle reward minus policy reward"
+    ds.attrs.update(
+        {
+            "title": "aif-cmab Monte Carlo experiment",
+            "config": json.dumps(_jsonable(config)),
+            "seed": int(config.seed),
+            "versions": json.dumps(package_versions()),
+            "instance_provenance": json.dumps(instance.provenance),
+        }
+    )
+    if extra_attrs:
+        ds.attrs.update({k: json.dumps(v) if not isinstance(v, (str, int, float)) else v for k, v in extra_attrs.items()})
+    return ds
+
+
+def _jsonable(config) -> dict:
+    from dataclasses import asdict, is_dataclass
+
+    return asdict(config) if is_dataclass(config) else dict(config)
+
+
+def write_netcdf(ds: xr.Dataset, path) -> Path:
+    """Write ``ds`` atomically (temporary file, then rename) with the netCDF4 engine."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return path
+
+
+def open_results(path) -> xr.Dataset:
+    """Open a results file written by :func:`write_netcdf` (loaded into memory).
+
+    Raises
+    ------
+    ValueError
+        If the file is not an aif-cmab results file.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"no such results file: {path}")
+    with xr.open_dataset(path, engine="netcdf4") as ds:
+        ds = ds.load()
+    if "cumulative_regret" not in ds or "policy" not in ds.dims:
+        raise ValueError(f"{path} is not an aif-cmab results file (no cumulative_regret by policy)")
+    return ds
+
+
+def final_regret_table(ds: xr.Dataset) -> "xr.Dataset":
+    """Final cumulative regret per policy: mean, sd and median over runs."""
+    final = ds["cumulative_regret"].isel(step=-1)
+    return xr.Dataset(
+        {"mean": final.mean("run"), "sd": final.std("run", ddof=1) if ds.sizes["run"] > 1 else final.std("run"), "median": final.median("run")}
+    )

@@ -1,0 +1,227 @@
+"""The Monte Carlo runner: ``lax.scan`` over steps, ``vmap`` over runs, one compilation per policy.
+
+One experiment draws the environment once (pixels, contexts, outcomes, psi for
+every run, step and arm; :func:`bandits.environment.draw_experiment`), so every
+policy sees the same draws. Then, per policy, the decision loop runs all runs
+at once: at each step the policy chooses from a :class:`DecisionView`, the
+chosen arm's outcome is read from the draws, and only that arm's belief is
+updated by the back-end. Steps go in chunks (one compiled function per policy,
+called once per chunk, the carry staying on the device) so that a progress bar
+can move.
+"""
+
+import time
+import zlib
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm.auto import tqdm
+
+from bandits.environment import EnvironmentArrays, StepDraw, check_mode, draw_experiment
+from bandits.instance import BanditInstance
+from bandits.policies.base import DecisionView, PolicyInfo
+from inference.backend import Backend, get_backend
+from inference.belief import prior_belief
+
+
+class RunCarry(NamedTuple):
+    """What one run carries from step to step."""
+
+    state: object
+    counts: jax.Array  # (K,)
+    reward_sums: jax.Array  # (K,)
+
+
+class StepRecord(NamedTuple):
+    """What one run records per step."""
+
+    choice: jax.Array
+    outcome: jax.Array
+    reward: jax.Array
+    info: PolicyInfo
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """Sizes and settings of one experiment (JSON-safe)."""
+
+    n_runs: int = 100
+    n_steps: int = 150
+    mode: str = "label"
+    seed: int = 0
+    backend: str = "laplace"
+    prior_mean: float = 0.5
+    prior_var: float = 5.0
+
+    def __post_init__(self):
+        if int(self.n_runs) < 1:
+            raise ValueError(f"runs must be positive, got {self.n_runs}")
+        if int(self.n_steps) < 1:
+            raise ValueError(f"steps must be positive, got {self.n_steps}")
+        check_mode(self.mode)
+        get_backend(self.backend)
+
+
+class PolicyResult(NamedTuple):
+    """Records of one policy, fields with leading axes ``(run, step)``."""
+
+    choice: np.ndarray
+    outcome: np.ndarray
+    reward: np.ndarray
+    info: PolicyInfo
+    compile_seconds: float
+    run_seconds: float
+
+
+def chunk_length(n_steps: int, target: int = 10) -> int:
+    """Largest divisor of ``n_steps`` not above ``max(1, n_steps // target)``."""
+    limit = max(1, n_steps // target)
+    return max(d for d in range(1, limit + 1) if n_steps % d == 0)
+
+
+def make_step(policy, backend: Backend):
+    """The per-step transition of one run: ``(carry, (key, draw, preference, target, t)) -> (carry, record)``."""
+
+    def step(carry: RunCarry, inputs):
+        key, draw, preference, target, t = inputs
+        key_select, key_update = jax.random.split(key)
+        view = DecisionView(
+            contexts=draw.contexts,
+            belief=backend.belief(carry.state),
+            preference=preference,
+            target=target,
+            counts=carry.counts,
+            reward_sums=carry.reward_sums,
+            step=t,
+            true_psi=draw.psi,
+        )
+        arm, info = policy.select(key_select, view)
+        outcome = draw.outcomes[arm]
+        reward = (outcome == target).astype(carry.reward_sums.dtype)
+        state = carry.state
+        if policy.uses_belief:
+            arm_state = jax.tree.map(lambda a: a[arm], state)
+            new = backend.update(key_update, arm_state, draw.contexts[arm], outcome)
+            state = jax.tree.map(lambda a, b: a.at[arm].set(b), state, new)
+        carry = RunCarry(state, carry.counts.at[arm].add(1), carry.reward_sums.at[arm].add(reward))
+        return carry, StepRecord(arm, outcome, reward, info)
+
+    return step
+
+
+def simulate_policy(
+    policy,
+    backend: Backend,
+    prior,
+    draws: StepDraw,
+    preferences: jax.Array,
+    targets: jax.Array,
+    key: jax.Array,
+    *,
+    progress: tqdm | None = None,
+) -> PolicyResult:
+    """Run one policy over all runs and steps of ``draws`` (leading axes ``(run, step)``)."""
+    n_runs, n_steps, n_arms = draws.outcomes.shape
+    step = make_step(policy, backend)
+    dtype = draws.contexts.dtype
+
+    def advance(carry, run_keys, chunk_draws, chunk_prefs, chunk_targets, chunk_t):
+        def one_run(c, run_key, run_draws):
+            keys = jax.vmap(lambda t: jax.random.fold_in(run_key, t))(chunk_t)
+            return jax.lax.scan(step, c, (keys, run_draws, chunk_prefs, chunk_targets, chunk_t))
+
+        return jax.vmap(one_run)(carry, run_keys, chunk_draws)
+
+    advance = jax.jit(advance, donate_argnums=0)
+    init_state = backend.init(prior)
+    carry = RunCarry(
+        jax.tree.map(lambda a: jnp.broadcast_to(a, (n_runs,) + a.shape), init_state),
+        jnp.zeros((n_runs, n_arms), jnp.int32),
+        jnp.zeros((n_runs, n_arms), dtype),
+    )
+    carry = jax.tree.map(jnp.array, carry)  # own buffers, so donation is safe
+    run_keys = jax.random.split(key, n_runs)
+    length = chunk_length(n_steps)
+    records, compile_s, t0 = [], 0.0, time.perf_counter()
+    for start in range(0, n_steps, length):
+        sl = slice(start, start + length)
+        args = (
+            run_keys,
+            jax.tree.map(lambda a: a[:, sl], draws),
+            preferences[sl],
+            targets[sl],
+            jnp.arange(start, start + length),
+        )
+        if start == 0:
+            tc = time.perf_counter()
+            advance = advance.lower(carry, *args).compile()
+            compile_s = time.perf_counter() - tc
+        carry, rec = advance(carry, *args)
+        records.append(rec)
+        if progress is not None:
+            jax.block_until_ready(rec.choice)
+            progress.update(length)
+    out = jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs], axis=1), *records)
+    total = time.perf_counter() - t0
+    return PolicyResult(out.choice, out.outcome, out.reward, out.info, compile_s, total - compile_s)
+
+
+def run_experiment(
+    instance: BanditInstance,
+    policies: dict,
+    preferences: np.ndarray,
+    targets: np.ndarray,
+    config: ExperimentConfig,
+    *,
+    progress: bool = True,
+):
+    """Run every policy on the same environment draws.
+
+    Parameters
+    ----------
+    instance : BanditInstance
+    policies : dict of name -> policy object
+    preferences : ndarray, (T, F)
+    targets : ndarray of int, (T,)
+    config : ExperimentConfig
+    progress : bool
+        Show a progress bar (steps x policies).
+
+    Returns
+    -------
+    draws : StepDraw with leading axes (run, step)
+    results : dict of name -> PolicyResult
+    """
+    if preferences.shape != (config.n_steps, instance.n_outcomes) or targets.shape != (config.n_steps,):
+        raise ValueError(
+            f"preferences must be (T={config.n_steps}, F={instance.n_outcomes}) and targets (T,), "
+            f"got {preferences.shape} and {targets.shape}"
+        )
+    env = EnvironmentArrays.from_instance(instance)
+    dtype = env.contexts.dtype
+    key = jax.random.PRNGKey(config.seed)
+    key_env, key_policy = jax.random.split(key)
+    targets_j = jnp.asarray(targets, jnp.int32)
+    draws = draw_experiment(key_env, env, targets_j, config.n_runs, config.mode)
+    prior = prior_belief(
+        instance.n_features,
+        instance.n_outcomes,
+        prior_mean=config.prior_mean,
+        prior_var=config.prior_var,
+        n_arms=instance.n_arms,
+        dtype=dtype,
+    )
+    backend = get_backend(config.backend)
+    prefs_j = jnp.asarray(preferences, dtype)
+    results = {}
+    bar = tqdm(total=config.n_steps * len(policies), desc="steps", unit="step", disable=not progress)
+    with bar:
+        for name, policy in policies.items():
+            bar.set_postfix_str(name)
+            # Each policy has its own key stream (fixed by its name); the environment draws are shared.
+            key_name = jax.random.fold_in(key_policy, zlib.crc32(name.encode()))
+            results[name] = simulate_policy(policy, backend, prior, draws, prefs_j, targets_j, key_name, progress=bar)
+    return draws, results

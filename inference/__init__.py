@@ -1,0 +1,42 @@
+"""Beliefs, inference back-ends and the predictive interface.
+
+The online Laplace update and every Laplace quantity of the paper are computed
+in logit space with F x F matrices (DESIGN.md section 3).
+"""
+
+from models import _config  # noqa: F401  (float64 by default)
+from inference.backend import Backend, available_backends, get_backend
+from inference.belief import GaussianBelief, prior_belief
+from inference.laplace import laplace_update, online_laplace
+from inference.laplace_mode import OutcomeLaplace, solve_all_outcomes, solve_outcome
+from inference.logit_space import LogitGaussian, cross_covariance, project
+from inference.predictive import (
+    LaplacePredictive,
+    laplace_outcomes,
+    laplace_predictive,
+    logit_gaussian,
+    sample_logits,
+    sample_outcome_probs,
+)
+
+__all__ = [
+    "Backend",
+    "GaussianBelief",
+    "LaplacePredictive",
+    "LogitGaussian",
+    "OutcomeLaplace",
+    "available_backends",
+    "cross_covariance",
+    "get_backend",
+    "laplace_outcomes",
+    "laplace_predictive",
+    "laplace_update",
+    "logit_gaussian",
+    "online_laplace",
+    "prior_belief",
+    "project",
+    "sample_logits",
+    "sample_outcome_probs",
+    "solve_all_outcomes",
+    "solve_outcome",
+]

@@ -1,0 +1,59 @@
+"""Beliefs over the flattened arm parameters ``theta`` (length ``D = (C + 1) F``).
+
+A belief is a pytree (a NamedTuple of arrays), so a stack of them over arms
+(leading axis K) or over Monte Carlo runs is again a belief and goes through
+``jax.vmap``, ``jax.lax.scan`` and ``jax.jit`` unchanged.
+"""
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+from jax import Array
+
+from models.layout import n_params
+
+
+class GaussianBelief(NamedTuple):
+    """Gaussian belief ``N(mean, cov)`` over the flattened theta.
+
+    Attributes
+    ----------
+    mean : Array, shape (..., D)
+    cov : Array, shape (..., D, D)
+        Symmetric positive definite.
+    """
+
+    mean: Array
+    cov: Array
+
+
+def prior_belief(
+    n_features: int,
+    n_outcomes: int,
+    *,
+    prior_mean: float = 0.5,
+    prior_var: float = 5.0,
+    n_arms: int | None = None,
+    dtype=None,
+) -> GaussianBelief:
+    """The paper's prior ``N(prior_mean * 1, prior_var * I)``, one per arm when ``n_arms`` is given.
+
+    Raises
+    ------
+    ValueError
+        If ``prior_var`` is not positive and finite, or a size is not positive.
+    """
+    if n_features < 0 or n_outcomes < 2:
+        raise ValueError(f"need C >= 0 features and F >= 2 outcomes, got C={n_features}, F={n_outcomes}")
+    if not (prior_var > 0 and jnp.isfinite(prior_var)):
+        raise ValueError(f"prior_var must be positive and finite, got {prior_var}")
+    dtype = dtype or jnp.result_type(float)
+    dim = n_params(n_features, n_outcomes)
+    mean = jnp.full((dim,), prior_mean, dtype=dtype)
+    cov = prior_var * jnp.eye(dim, dtype=dtype)
+    if n_arms is not None:
+        if n_arms < 1:
+            raise ValueError(f"n_arms must be positive, got {n_arms}")
+        mean = jnp.broadcast_to(mean, (n_arms, dim))
+        cov = jnp.broadcast_to(cov, (n_arms, dim, dim))
+    return GaussianBelief(mean, cov)

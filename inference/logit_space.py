@@ -1,0 +1,71 @@
+"""Project a Gaussian belief on theta to the Gaussian of the logits at one context.
+
+The likelihood depends on theta only through ``z = Phi^T theta`` with
+``Phi = x~ (kron) I_F`` (``D x F``). For ``theta ~ N(mu, Sigma)``:
+
+.. math::
+
+    m = \\Phi^T \\mu = \\tilde x^T M, \\qquad
+    S = \\Phi^T \\Sigma \\Phi, \\qquad
+    \\text{cross} = \\Sigma \\Phi \\; (D \\times F),
+
+with ``M = reshape(mu, (C + 1, F))``. Every Laplace quantity of the paper is an
+``F x F`` problem in these (DESIGN.md section 3).
+"""
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+from jax import Array
+
+from inference.belief import GaussianBelief
+from models.layout import augment
+
+
+class LogitGaussian(NamedTuple):
+    """The Gaussian ``N(mean, cov)`` of the logits, with ``cov = chol @ chol.T``.
+
+    Attributes
+    ----------
+    mean : Array, shape (F,)
+    cov : Array, shape (F, F)
+    chol : Array, shape (F, F)
+        Lower Cholesky factor of ``cov``.
+    """
+
+    mean: Array
+    cov: Array
+    chol: Array
+
+
+def cross_covariance(belief: GaussianBelief, context: Array) -> Array:
+    """``Sigma Phi`` (``D x F``): only the F columns of Sigma that the context touches.
+
+    ``(Sigma Phi)[i, g] = sum_d Sigma[i, d F + g] x~_d``.
+    """
+    n_out = belief.mean.shape[-1] // (context.shape[-1] + 1)
+    x_aug = augment(context)
+    blocks = jnp.reshape(belief.cov, belief.cov.shape[:-1] + (x_aug.shape[-1], n_out))
+    return jnp.einsum("...idg,...d->...ig", blocks, x_aug)
+
+
+def project(belief: GaussianBelief, context: Array) -> tuple[LogitGaussian, Array]:
+    """Logit Gaussian at ``context`` and the cross-covariance ``Sigma Phi``.
+
+    Parameters
+    ----------
+    belief : GaussianBelief with mean (D,) and cov (D, D)
+    context : Array, shape (C,)
+
+    Returns
+    -------
+    logit : LogitGaussian
+    cross : Array, shape (D, F)
+    """
+    x_aug = augment(context)
+    n_out = belief.mean.shape[-1] // x_aug.shape[-1]
+    cross = cross_covariance(belief, context)
+    s = jnp.einsum("c,cfg->fg", x_aug, jnp.reshape(cross, (x_aug.shape[-1], n_out, n_out)))
+    s = 0.5 * (s + s.T)
+    m = x_aug @ jnp.reshape(belief.mean, (x_aug.shape[-1], n_out))
+    return LogitGaussian(m, s, jnp.linalg.cholesky(s)), cross

@@ -1,0 +1,34 @@
+"""Input checks that give clear errors and stay out of the way under ``jit``.
+
+Shape checks always run (shapes are static). Value checks (NaN, range) run
+only on concrete arrays: inside a traced function the values are unknown.
+"""
+
+import jax
+import numpy as np
+from jax import Array
+
+
+def is_concrete(x) -> bool:
+    """True when ``x`` holds values now (not a tracer inside jit/vmap/scan)."""
+    return not isinstance(x, jax.core.Tracer)
+
+
+def check_context(context: Array, n_features: int, *, name: str = "context", batch_shape=None) -> None:
+    """Raise ``ValueError`` if ``context`` has the wrong shape or non-finite entries."""
+    expected = (n_features,) if batch_shape is None else tuple(batch_shape) + (n_features,)
+    shape = tuple(np.shape(context))
+    if shape != expected:
+        raise ValueError(f"{name} must have shape {expected} (C = {n_features} features), got {shape}")
+    if is_concrete(context) and not np.all(np.isfinite(np.asarray(context))):
+        raise ValueError(f"{name} contains NaN or infinite values")
+
+
+def check_outcome(outcome, n_outcomes: int) -> None:
+    """Raise ``ValueError`` if ``outcome`` is not an integer label in ``0..F-1``."""
+    if np.ndim(outcome) != 0:
+        raise ValueError(f"outcome must be a scalar label, got shape {np.shape(outcome)}")
+    if is_concrete(outcome):
+        value = np.asarray(outcome)
+        if not np.issubdtype(value.dtype, np.integer) or not 0 <= int(value) < n_outcomes:
+            raise ValueError(f"outcome must be an integer in 0..{n_outcomes - 1}, got {value!r}")
