@@ -24,13 +24,13 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from bandits.preferences import validate_preference
 from inference.belief import GaussianBelief
 from inference.predictive import laplace_predictive, sample_outcome_probs
 from inference.validation import check_context, is_concrete
-from models.layout import sizes_from_dim
 
 METHODS = ("laplace", "mc")
 
@@ -110,16 +110,20 @@ def expected_free_energy(
     """
     if method not in METHODS:
         raise ValueError(f"unknown EFE method {method!r}; choose one of {', '.join(METHODS)}")
-    n_out = preference.shape[-1] if hasattr(preference, "shape") else len(preference)
+    batched = belief.mean.ndim == 2
+    dim, n_out = belief.mean.shape[-1], np.shape(preference)[-1] if np.ndim(preference) else 0
+    if n_out < 2 or dim % n_out:
+        raise ValueError(f"a preference over F = {n_out} outcomes does not fit a belief of length D = {dim} = (C + 1) F")
+    n_features = dim // n_out - 1
+    check_context(
+        context,
+        n_features,
+        name=f"context (belief D = {dim}, preference F = {n_out})",
+        batch_shape=belief.mean.shape[:1] if batched else None,
+    )
     if is_concrete(preference):
         preference = validate_preference(preference, n_out)
     preference = jnp.asarray(preference, dtype=belief.mean.dtype)
-    batched = belief.mean.ndim == 2
-    check_context(
-        context,
-        sizes_from_dim(belief.mean.shape[-1], n_out),
-        batch_shape=belief.mean.shape[:1] if batched else None,
-    )
     context = jnp.asarray(context, dtype=belief.mean.dtype)
     log_pref = jnp.log(preference)
     if method == "laplace":

@@ -17,10 +17,14 @@ steps in the dual variable ``a``:
     (I + H S)\\, \\Delta a = r,
 
 solved through the symmetric positive definite ``B = I + L^T H L`` (``I + H S``
-is similar to ``B``), with an Armijo backtracking line search on ``ell``; plain
-full-step Newton oscillates under the paper's wide prior. ``r`` is the gradient
-of ``ell`` in ``z``, so the loop stops when ``max |r| < tol``. The start is one
-fixed-point step, ``a_0 = e_o - softmax(m)``.
+is similar to ``B``), damped by an Armijo backtracking line search on ``ell``
+over the step sizes ``1, 1/2, ..., 2^-11`` (all evaluated at once: each costs
+one log-sum-exp). Within round-off of the mode, where ``ell`` cannot tell steps
+apart, the full step is taken. Plain full-step Newton oscillates under the
+paper's wide prior. ``r`` is the gradient of ``ell`` in ``z``, so the loop stops
+when ``max |r| < tol``. The start is the best point of the same search along
+the fixed-point direction, ``a_0 = t (e_o - softmax(m))``, with ``t`` down to
+``2^-15``: the full fixed-point step overshoots badly when ``S`` is large.
 
 At the mode, with ``g = e_o - p(z^*)`` and ``R = chol(B)``:
 
@@ -47,6 +51,9 @@ from inference.logit_space import LogitGaussian
 #: Step sizes tried by the line search, largest first.
 _STEPS = 0.5 ** jnp.arange(12.0)
 _ARMIJO = 1e-4
+_ROUNDOFF = 100.0
+#: Step sizes tried along the fixed-point direction for the start.
+_START_STEPS = 0.5 ** jnp.arange(16.0)
 
 
 class OutcomeLaplace(NamedTuple):
@@ -116,6 +123,7 @@ def solve_outcome(
     tol = default_tolerance(m.dtype) if tol is None else tol
     e_o = jax.nn.one_hot(outcome, n_out, dtype=m.dtype)
     steps = _STEPS.astype(m.dtype)
+    eps = jnp.finfo(m.dtype).eps
 
     def residual(a, z):
         return e_o - jax.nn.softmax(z) - a
@@ -124,22 +132,31 @@ def solve_outcome(
         _, _, res, it = carry
         return (jnp.max(jnp.abs(res)) > tol) & (it < max_iter)
 
+    def search(a, z, da, dz, candidates):
+        trial_z = z[None, :] + candidates[:, None] * dz[None, :]
+        trial_a = a[None, :] + candidates[:, None] * da[None, :]
+        ell = jax.vmap(_objective, in_axes=(0, 0, None, None))(trial_z, trial_a, m, outcome)
+        t = candidates[jnp.argmax(ell)]
+        return a + t * da, z + t * dz
+
     def body(carry):
         a, z, res, it = carry
-        p = jax.nn.softmax(z)
-        da, _ = _newton_direction(logit, p, res)
+        da, _ = _newton_direction(logit, jax.nn.softmax(z), res)
         dz = s @ da
-        ell0 = _objective(z, a, m, outcome)
         trial_z = z[None, :] + steps[:, None] * dz[None, :]
         trial_a = a[None, :] + steps[:, None] * da[None, :]
         ell = jax.vmap(_objective, in_axes=(0, 0, None, None))(trial_z, trial_a, m, outcome)
-        ok = ell >= ell0 + _ARMIJO * steps * jnp.dot(res, dz)
+        ell0 = _objective(z, a, m, outcome)
+        gain = jnp.dot(res, dz)  # predicted increase of ell for the full step
+        ok = ell >= ell0 + _ARMIJO * steps * gain
+        # Within round-off of the mode ell cannot tell steps apart: take the full step.
+        ok = ok.at[0].set(ok[0] | (gain <= _ROUNDOFF * eps * (1.0 + jnp.abs(ell0))))
         t = jnp.where(jnp.any(ok), steps[jnp.argmax(ok)], steps[-1])
         a_new, z_new = a + t * da, z + t * dz
         return a_new, z_new, residual(a_new, z_new), it + 1
 
-    a0 = e_o - jax.nn.softmax(m)
-    z0 = m + s @ a0
+    da0 = e_o - jax.nn.softmax(m)
+    a0, z0 = search(jnp.zeros_like(m), m, da0, s @ da0, _START_STEPS.astype(m.dtype))
     a, z, res, n_iter = jax.lax.while_loop(cond, body, (a0, z0, residual(a0, z0), jnp.asarray(0)))
 
     p = jax.nn.softmax(z)
