@@ -1,0 +1,36 @@
+# make run   set up .venv (when missing) and run the paper's two experiments into results/
+# make test  set up .venv (when missing) and run the test suite
+#
+# A Python >= 3.12 is needed (ArviZ 1.x and a current jax need it). The first one
+# that runs is taken from: $(PYTHON) if given, python3.12, python3.13, python3.14,
+# python3, then pyenv's installs under ~/.pyenv/versions.
+
+VENV    := .venv
+BIN     := $(VENV)/bin
+RESULTS := results
+RUNS    ?= 100
+
+FIND_PYTHON = for p in $(PYTHON) python3.12 python3.13 python3.14 python3 $$(ls -d $$HOME/.pyenv/versions/3.1[2-9]*/bin/python3 2>/dev/null | sort -V); do \
+	  if command -v $$p >/dev/null 2>&1 && $$p -c 'import sys; sys.exit(sys.version_info < (3, 12))' >/dev/null 2>&1; then echo $$p; break; fi; \
+	done
+
+.PHONY: run test clean
+
+$(BIN)/.installed: pyproject.toml
+	@py=$$($(FIND_PYTHON)); \
+	if [ -z "$$py" ]; then echo "error: no Python >= 3.12 found (tried python3.12, python3.13, python3.14, python3, ~/.pyenv/versions); install one or pass PYTHON=/path/to/python3.12" >&2; exit 1; fi; \
+	echo "setting up $(VENV) with $$py ($$($$py --version))"; \
+	$$py -m venv $(VENV) && $(BIN)/pip install --quiet --upgrade pip && $(BIN)/pip install --quiet -e ".[test]"
+	@touch $@
+
+run: $(BIN)/.installed
+	$(BIN)/aif-cmab run --scenario stationary --runs $(RUNS) --steps 100 --out $(RESULTS)/stationary.nc
+	$(BIN)/aif-cmab plot $(RESULTS)/stationary.nc --out $(RESULTS)/stationary.png
+	$(BIN)/aif-cmab run --scenario dynamic --runs $(RUNS) --steps 150 --out $(RESULTS)/dynamic.nc
+	$(BIN)/aif-cmab plot $(RESULTS)/dynamic.nc --out $(RESULTS)/dynamic.png
+
+test: $(BIN)/.installed
+	$(BIN)/python -m pytest
+
+clean:
+	rm -rf $(VENV) $(RESULTS) .pytest_cache

@@ -1,0 +1,75 @@
+"""The Agent: a robot loop's decide / observe, preference changes, save and load."""
+
+import jax
+import numpy as np
+import pytest
+
+from bandits import Agent, synthetic_instance
+from inference import laplace_update, prior_belief
+
+
+@pytest.fixture
+def site():
+    return synthetic_instance(2, n_arms=3, n_features=2, n_pixels=30)
+
+
+def test_observe_is_the_laplace_update_of_the_chosen_arm(site):
+    agent = Agent(3, 2, site.label_names, policy="aif", preference="kaolinite")
+    expected = prior_belief(2, 14)
+    key = jax.random.PRNGKey(0)
+    for t in range(4):
+        key, sub = jax.random.split(key)
+        contexts = site.contexts[:, t]
+        arm = agent.decide(sub, contexts)
+        outcome = int(site.labels[arm, t])
+        agent.observe(arm, contexts[arm], outcome)
+        if arm == 1:
+            expected = laplace_update(expected, contexts[arm], outcome)
+    np.testing.assert_allclose(agent.belief.mean[1], expected.mean, atol=1e-12)
+    assert int(agent.counts.sum()) == 4
+    assert agent.last_info.efe.shape == (3,)
+
+
+def test_preference_can_change_at_any_time(site):
+    agent = Agent(3, 2, site.label_names, policy="ts", preference="mica")
+    assert agent.target == site.label_index("mica")
+    agent.set_preference(np.full(14, 1 / 14).tolist())
+    agent.set_preference(6)
+    assert agent.target == 6 and np.isclose(agent.preference[6], 0.8)
+    with pytest.raises(ValueError, match="no label 'gold'"):
+        agent.set_preference("gold")
+    with pytest.raises(ValueError, match="sum to 1"):
+        agent.set_preference(np.full(14, 0.1))
+
+
+def test_save_and_load_round_trip(site, tmp_path):
+    agent = Agent(3, 2, site.label_names, policy="ucb", preference="smectite")
+    for arm in (0, 2, 2):
+        agent.observe(arm, site.contexts[arm, 0], int(site.labels[arm, 0]))
+    agent.save(tmp_path / "agent.nc")
+    back = Agent.load(tmp_path / "agent.nc")
+    np.testing.assert_array_equal(back.counts, agent.counts)
+    np.testing.assert_allclose(back.belief.cov, agent.belief.cov)
+    np.testing.assert_allclose(back.preference, agent.preference)
+    assert back.policy == agent.policy and back.label_names == agent.label_names
+    key = jax.random.PRNGKey(5)
+    assert back.decide(key, site.contexts[:, 1]) == agent.decide(key, site.contexts[:, 1])
+
+
+def test_bad_input(site, tmp_path):
+    agent = Agent(3, 2, site.label_names)
+    with pytest.raises(ValueError, match="shape"):
+        agent.decide(jax.random.PRNGKey(0), np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="NaN"):
+        agent.decide(jax.random.PRNGKey(0), np.full((3, 2), np.nan))
+    with pytest.raises(ValueError, match="0..13"):
+        agent.observe(0, np.zeros(2), 14)
+    with pytest.raises(ValueError, match="arm must be"):
+        agent.observe(3, np.zeros(2), 1)
+    with pytest.raises(ValueError, match="simulator"):
+        Agent(3, 2, site.label_names, policy="oracle")
+    with pytest.raises(ValueError, match="unknown policy"):
+        Agent(3, 2, site.label_names, policy="random")
+    (tmp_path / "x.nc").write_bytes(b"")
+    with pytest.raises((ValueError, OSError)):
+        Agent.load(tmp_path / "x.nc")

@@ -1,0 +1,126 @@
+"""The Monte Carlo runner and its results: shapes, regret identities, shared draws, netCDF round trip."""
+
+import json
+
+import arviz
+import jax
+import numpy as np
+import pytest
+import xarray as xr
+
+from bandits import make_policy, synthetic_instance
+from evaluation import ExperimentConfig, open_results, run_experiment, run_scenario, to_dataset, write_netcdf
+from evaluation.scenarios import get_scenario
+
+POLICIES = "aif,ts,ucb,egreedy,softmax,oracle"
+
+
+@pytest.fixture(scope="module")
+def small():
+    return synthetic_instance(5, n_arms=3, n_features=2, n_pixels=40)
+
+
+@pytest.fixture(scope="module")
+def results(small):
+    return run_scenario("dynamic", policies=POLICIES, n_runs=4, n_steps=24, instance=small, progress=False, seed=3)
+
+
+def test_dataset_layout(results):
+    ds = results
+    assert dict(ds.sizes) == {"policy": 6, "run": 4, "step": 24, "arm": 3, "outcome": 14}
+    for name in ("choice", "observed", "reward", "regret", "cumulative_regret", "realized_regret"):
+        assert ds[name].dims == ("policy", "run", "step")
+    for name in ("efe", "risk", "ambiguity", "action_prob"):
+        assert ds[name].dims == ("policy", "run", "step", "arm")
+    assert ds["psi"].dims == ("run", "step", "arm") and ds["target"].dims == ("step",)
+    assert list(ds["policy"].values) == POLICIES.split(",")
+    assert ds["outcome"].values[4] == "pyrophyllite"
+    config = json.loads(ds.attrs["config"])
+    assert config["n_runs"] == 4 and config["backend"] == "laplace"
+    assert "jax" in json.loads(ds.attrs["versions"])
+
+
+def test_regret_identities(results):
+    ds = results
+    psi = ds["psi"].values
+    choice = ds["choice"].values
+    chosen = np.take_along_axis(psi[None], choice[..., None], axis=-1)[..., 0]
+    np.testing.assert_allclose(ds["regret"].values, psi.max(-1)[None] - chosen, atol=1e-14)
+    np.testing.assert_allclose(ds["cumulative_regret"].values, np.cumsum(ds["regret"].values, -1), atol=1e-12)
+    assert np.all(ds["regret"].values >= 0)
+    np.testing.assert_allclose(ds["cumulative_regret"].sel(policy="oracle"), 0.0, atol=1e-14)
+    np.testing.assert_allclose(ds["realized_regret"].sel(policy="oracle"), 0.0)
+    # reward is observed == target, and the target follows the dynamic schedule
+    np.testing.assert_array_equal(ds["reward"].values, ds["observed"].values == ds["target"].values)
+    assert list(ds["target_name"].values[[0, 20]]) == ["pyrophyllite", "kaolinite"]
+
+
+def test_efe_only_where_computed(results):
+    efe = results["efe"]
+    assert np.all(np.isfinite(efe.sel(policy="aif")))
+    for name in ("ts", "ucb", "egreedy", "softmax", "oracle"):
+        assert np.all(np.isnan(efe.sel(policy=name)))
+    np.testing.assert_allclose(
+        results["efe"].sel(policy="aif"), results["risk"].sel(policy="aif") + results["ambiguity"].sel(policy="aif"), atol=1e-10
+    )
+    np.testing.assert_allclose(results["action_prob"].sel(policy="aif").sum("arm"), 1.0, atol=1e-12)
+
+
+def test_observed_outcomes_come_from_the_shared_draws(small):
+    """A policy's observed label is the chosen arm's outcome in the one set of draws all policies see."""
+    spec = get_scenario("stationary")
+    prefs, targets = spec.schedule(small, 10)
+    config = ExperimentConfig(n_runs=3, n_steps=10, seed=1)
+    draws, res = run_experiment(small, {"ucb": make_policy("ucb"), "softmax": make_policy("softmax")}, prefs, targets, config, progress=False)
+    for r in res.values():
+        picked = np.take_along_axis(np.asarray(draws.outcomes), r.choice[..., None], axis=-1)[..., 0]
+        np.testing.assert_array_equal(r.outcome, picked)
+
+
+def test_same_seed_same_results_and_policy_streams_independent_of_order(small):
+    a = run_scenario("stationary", policies="ts,ucb", n_runs=2, n_steps=10, instance=small, progress=False, seed=9)
+    b = run_scenario("stationary", policies="ucb,ts", n_runs=2, n_steps=10, instance=small, progress=False, seed=9)
+    xr.testing.assert_equal(a["choice"].sel(policy=["ts", "ucb"]), b["choice"].sel(policy=["ts", "ucb"]))
+
+
+def test_one_trace_per_policy_for_the_whole_experiment(small):
+    """The decision loop compiles once per experiment, however many chunks of steps it runs."""
+    traces = []
+
+    class CountingUCB(type(make_policy("ucb"))):
+        def select(self, key, view):
+            traces.append(1)
+            return super().select(key, view)
+
+    spec = get_scenario("stationary")
+    prefs, targets = spec.schedule(small, 40)
+    run_experiment(small, {"ucb": CountingUCB()}, prefs, targets, ExperimentConfig(n_runs=2, n_steps=40), progress=False)
+    assert len(traces) == 1
+
+
+def test_netcdf_round_trip_with_xarray_and_arviz(results, tmp_path):
+    path = write_netcdf(results, tmp_path / "out" / "r.nc")
+    back = open_results(path)
+    xr.testing.assert_allclose(back.drop_vars(["compile_seconds", "run_seconds"]), results.drop_vars(["compile_seconds", "run_seconds"]))
+    tree = arviz.from_netcdf(path)
+    assert isinstance(tree, xr.DataTree)
+    np.testing.assert_allclose(tree.to_dataset()["cumulative_regret"].values, results["cumulative_regret"].values)
+    tree2 = xr.open_datatree(path, engine="netcdf4")
+    assert tree2.to_dataset().sizes["policy"] == 6
+    assert not list(tmp_path.joinpath("out").glob("*.tmp"))
+
+
+def test_bad_experiment_settings(small, tmp_path):
+    with pytest.raises(ValueError, match="runs must be positive"):
+        ExperimentConfig(n_runs=0)
+    with pytest.raises(ValueError, match="steps must be positive"):
+        ExperimentConfig(n_steps=-3)
+    with pytest.raises(ValueError, match="unknown outcome mode"):
+        ExperimentConfig(mode="oracle")
+    with pytest.raises(ValueError, match="unknown scenario 'chaotic'"):
+        run_scenario("chaotic", instance=small)
+    with pytest.raises(ValueError, match="unknown policy"):
+        run_scenario("stationary", policies="aif,greedy", instance=small)
+    with pytest.raises(ValueError, match="not an aif-cmab results file"):
+        xr.Dataset({"a": ("x", [1.0])}).to_netcdf(tmp_path / "other.nc")
+        open_results(tmp_path / "other.nc")
