@@ -2,7 +2,7 @@
 
 from models import _config  # noqa: F401  (float64 by default)
 from evaluation.experiment import run_scenario
-from evaluation.metrics import oracle_reward, pseudo_regret, stuck_fraction
+from evaluation.metrics import oracle_reward, pseudo_regret
 from evaluation.results import final_regret_table, open_results, to_dataset, write_netcdf
 from evaluation.runner import ExperimentConfig, PolicyResult, run_experiment, simulate_policy
 from evaluation.scenarios import SCENARIOS, Scenario, get_scenario
@@ -20,7 +20,6 @@ __all__ = [
     "run_experiment",
     "run_scenario",
     "simulate_policy",
-    "stuck_fraction",
     "to_dataset",
     "write_netcdf",
 ]

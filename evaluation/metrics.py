@@ -21,8 +21,3 @@ def oracle_reward(psi: np.ndarray, outcomes: np.ndarray, targets: np.ndarray) ->
     got = np.take_along_axis(outcomes, best[..., None], axis=-1)[..., 0]
     return (got == targets).astype(float)
 
-
-def stuck_fraction(cumulative_regret: np.ndarray) -> np.ndarray:
-    """Share of runs whose final cumulative regret is above the mean over runs (axis -2 = run)."""
-    final = cumulative_regret[..., -1]
-    return (final > final.mean(axis=-1, keepdims=True)).mean(axis=-1)
