@@ -124,3 +124,24 @@ def test_bad_experiment_settings(small, tmp_path):
     with pytest.raises(ValueError, match="not an aif-cmab results file"):
         xr.Dataset({"a": ("x", [1.0])}).to_netcdf(tmp_path / "other.nc")
         open_results(tmp_path / "other.nc")
+
+
+def test_float32_experiment_runs_end_to_end(tmp_path):
+    """With JAX_ENABLE_X64=0 the whole loop runs in float32 (as on a GPU) and gives finite results."""
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "from bandits import synthetic_instance\n"
+        "from evaluation import run_scenario, write_netcdf\n"
+        "ds = run_scenario('stationary', policies='aif,ts,oracle', n_runs=3, n_steps=12,"
+        " instance=synthetic_instance(1, n_arms=3, n_features=2, n_pixels=30), progress=False)\n"
+        f"write_netcdf(ds, {str(tmp_path / 'f32.nc')!r})\n"
+    )
+    env = dict(os.environ, JAX_ENABLE_X64="0")
+    subprocess.run([sys.executable, "-c", script], check=True, env=env, timeout=300)
+    ds = xr.open_dataset(tmp_path / "f32.nc")
+    assert ds["psi"].dtype == np.float32
+    assert np.all(np.isfinite(ds["efe"].sel(policy="aif")))
+    assert np.all(ds["regret"].values >= 0)
