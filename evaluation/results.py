@@ -20,6 +20,7 @@ as JSON strings, so the file stays netCDF-safe.
 import json
 import os
 import tempfile
+from dataclasses import asdict, is_dataclass
 from importlib import metadata
 from pathlib import Path
 
@@ -99,8 +100,6 @@ def to_dataset(instance, draws, results: dict, preferences, targets, config, ext
 
 
 def _jsonable(config) -> dict:
-    from dataclasses import asdict, is_dataclass
-
     return asdict(config) if is_dataclass(config) else dict(config)
 
 

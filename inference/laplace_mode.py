@@ -90,14 +90,18 @@ def _objective(z: Array, a: Array, m: Array, outcome: Array) -> Array:
     return jax.nn.log_softmax(z)[outcome] - 0.5 * jnp.dot(a, z - m)
 
 
-def _newton_direction(logit: LogitGaussian, p: Array, r: Array) -> tuple[Array, Array]:
-    """Solve ``(I + H S) da = r`` via ``B = I + L^T H L``; return ``da`` and ``chol(B)``."""
+def _factor(logit: LogitGaussian, p: Array) -> Array:
+    """``chol(B)`` with ``B = I + L^T H L`` and ``H = diag(p) - p p^T``."""
     chol = logit.chol
     lh = chol.T * p - jnp.outer(chol.T @ p, p)  # L^T H
     b = jnp.eye(p.shape[0], dtype=p.dtype) + lh @ chol
-    chol_b = jnp.linalg.cholesky(0.5 * (b + b.T))
-    w = cho_solve((chol_b, True), chol.T @ r)
-    return solve_triangular(chol.T, w, lower=False), chol_b
+    return jnp.linalg.cholesky(0.5 * (b + b.T))
+
+
+def _newton_direction(logit: LogitGaussian, p: Array, r: Array) -> Array:
+    """Solve ``(I + H S) da = r`` as ``da = L^{-T} B^{-1} L^T r``."""
+    w = cho_solve((_factor(logit, p), True), logit.chol.T @ r)
+    return solve_triangular(logit.chol.T, w, lower=False)
 
 
 def solve_outcome(
@@ -132,23 +136,19 @@ def solve_outcome(
         _, _, res, it = carry
         return (jnp.max(jnp.abs(res)) > tol) & (it < max_iter)
 
-    def search(a, z, da, dz, candidates):
+    def trials(a, z, da, dz, candidates):
+        """``ell`` at ``a + t da`` for every candidate step ``t`` (one log-sum-exp each)."""
         trial_z = z[None, :] + candidates[:, None] * dz[None, :]
         trial_a = a[None, :] + candidates[:, None] * da[None, :]
-        ell = jax.vmap(_objective, in_axes=(0, 0, None, None))(trial_z, trial_a, m, outcome)
-        t = candidates[jnp.argmax(ell)]
-        return a + t * da, z + t * dz
+        return jax.vmap(_objective, in_axes=(0, 0, None, None))(trial_z, trial_a, m, outcome)
 
     def body(carry):
         a, z, res, it = carry
-        da, _ = _newton_direction(logit, jax.nn.softmax(z), res)
+        da = _newton_direction(logit, jax.nn.softmax(z), res)
         dz = s @ da
-        trial_z = z[None, :] + steps[:, None] * dz[None, :]
-        trial_a = a[None, :] + steps[:, None] * da[None, :]
-        ell = jax.vmap(_objective, in_axes=(0, 0, None, None))(trial_z, trial_a, m, outcome)
         ell0 = _objective(z, a, m, outcome)
         gain = jnp.dot(res, dz)  # predicted increase of ell for the full step
-        ok = ell >= ell0 + _ARMIJO * steps * gain
+        ok = trials(a, z, da, dz, steps) >= ell0 + _ARMIJO * steps * gain
         # Within round-off of the mode ell cannot tell steps apart: take the full step.
         ok = ok.at[0].set(ok[0] | (gain <= _ROUNDOFF * eps * (1.0 + jnp.abs(ell0))))
         t = jnp.where(jnp.any(ok), steps[jnp.argmax(ok)], steps[-1])
@@ -156,12 +156,15 @@ def solve_outcome(
         return a_new, z_new, residual(a_new, z_new), it + 1
 
     da0 = e_o - jax.nn.softmax(m)
-    a0, z0 = search(jnp.zeros_like(m), m, da0, s @ da0, _START_STEPS.astype(m.dtype))
+    start_steps = _START_STEPS.astype(m.dtype)
+    t0 = start_steps[jnp.argmax(trials(jnp.zeros_like(m), m, da0, s @ da0, start_steps))]
+    a0 = t0 * da0
+    z0 = m + s @ a0
     a, z, res, n_iter = jax.lax.while_loop(cond, body, (a0, z0, residual(a0, z0), jnp.asarray(0)))
 
     p = jax.nn.softmax(z)
     g = e_o - p
-    _, chol_b = _newton_direction(logit, p, res)
+    chol_b = _factor(logit, p)
     h = jnp.diag(p) - jnp.outer(p, p)
     v = solve_triangular(chol_b, logit.chol.T @ h, lower=True)  # R^{-1} L^T H
     weight = h - v.T @ v  # (I + H S)^{-1} H, by Woodbury
