@@ -11,7 +11,6 @@ import sys
 import time
 
 from bandits.environment import MODES
-from bandits.policies import POLICIES
 from evaluation.scenarios import SCENARIOS
 
 DESCRIPTION = """\

@@ -3,13 +3,12 @@
 import json
 
 import arviz
-import jax
 import numpy as np
 import pytest
 import xarray as xr
 
 from bandits import make_policy, synthetic_instance
-from evaluation import ExperimentConfig, open_results, run_experiment, run_scenario, to_dataset, write_netcdf
+from evaluation import ExperimentConfig, open_results, run_experiment, run_scenario, write_netcdf
 from evaluation.scenarios import get_scenario
 
 POLICIES = "aif,ts,ucb,egreedy,softmax,oracle"

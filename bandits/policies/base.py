@@ -52,6 +52,12 @@ class PolicyInfo(NamedTuple):
     risk: Array
     ambiguity: Array
 
+    @classmethod
+    def without_efe(cls, action_probs: Array) -> "PolicyInfo":
+        """Info of a policy that computes no EFE: its fields are NaN (``action_probs`` may be NaN too)."""
+        nan = jnp.full_like(action_probs, jnp.nan)
+        return cls(action_probs, nan, nan, nan)
+
 
 def empirical_means(view: DecisionView) -> Array:
     """Mean reward per arm so far (0 for arms never chosen)."""

@@ -6,7 +6,6 @@
 from dataclasses import dataclass
 
 import jax
-import jax.numpy as jnp
 
 from bandits.policies.base import DecisionView, PolicyInfo, empirical_means, sample_arm
 
@@ -24,5 +23,4 @@ class Boltzmann:
 
     def select(self, key, view: DecisionView):
         probs = jax.nn.softmax(empirical_means(view) / self.tau)
-        nan = jnp.full_like(probs, jnp.nan)
-        return sample_arm(key, probs), PolicyInfo(probs, nan, nan, nan)
+        return sample_arm(key, probs), PolicyInfo.without_efe(probs)

@@ -7,7 +7,6 @@ highest empirical mean (ties uniformly):
 
 from dataclasses import dataclass
 
-import jax.numpy as jnp
 
 from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, empirical_means, sample_arm
 
@@ -26,5 +25,4 @@ class EpsilonGreedy:
     def select(self, key, view: DecisionView):
         n_arms = view.counts.shape[0]
         probs = self.epsilon / n_arms + (1.0 - self.epsilon) * argmax_set(empirical_means(view))
-        nan = jnp.full_like(probs, jnp.nan)
-        return sample_arm(key, probs), PolicyInfo(probs, nan, nan, nan)
+        return sample_arm(key, probs), PolicyInfo.without_efe(probs)

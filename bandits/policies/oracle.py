@@ -6,7 +6,6 @@ realised regret. It reads ``view.true_psi``, which only a simulation provides.
 
 from dataclasses import dataclass
 
-import jax.numpy as jnp
 
 from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, sample_arm
 
@@ -19,5 +18,4 @@ class Oracle:
 
     def select(self, key, view: DecisionView):
         probs = argmax_set(view.true_psi)
-        nan = jnp.full_like(probs, jnp.nan)
-        return sample_arm(key, probs), PolicyInfo(probs, nan, nan, nan)
+        return sample_arm(key, probs), PolicyInfo.without_efe(probs)

@@ -25,5 +25,4 @@ class ThompsonSampling:
         keys = jax.random.split(key_draw, view.contexts.shape[0])
         probs = jax.vmap(lambda k, b, x: sample_outcome_probs(k, b, x, 1)[0])(keys, view.belief, view.contexts)
         score = probs[:, view.target]
-        nan = jnp.full_like(score, jnp.nan)
-        return sample_arm(key_tie, argmax_set(score)), PolicyInfo(nan, nan, nan, nan)
+        return sample_arm(key_tie, argmax_set(score)), PolicyInfo.without_efe(jnp.full_like(score, jnp.nan))

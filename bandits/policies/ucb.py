@@ -31,5 +31,4 @@ class UCB:
         bonus = self.c * jnp.sqrt(jnp.log(t) / jnp.maximum(view.counts, 1))
         score = jnp.where(view.counts > 0, empirical_means(view) + bonus, jnp.inf)
         probs = argmax_set(score)
-        nan = jnp.full_like(probs, jnp.nan)
-        return sample_arm(key, probs), PolicyInfo(probs, nan, nan, nan)
+        return sample_arm(key, probs), PolicyInfo.without_efe(probs)
