@@ -2,6 +2,10 @@
 
     aif-cmab run --scenario dynamic --runs 100 --steps 150 --out results/dynamic.nc
     aif-cmab plot results/dynamic.nc --out results/dynamic.png
+    aif-cmab scene synth --out scene.nc
+    aif-cmab scene load-envi CUBE.hdr --labels LABELS.hdr --out scene.nc
+    aif-cmab instance build scene.nc --sites 10 --out instance.nc
+    aif-cmab run --instance instance.nc
 
 Bad input ends with a one-line error and exit status 2, never a traceback.
 """
@@ -47,6 +51,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--policies", default="aif,ts,ucb,egreedy,softmax,oracle", help=POLICY_HELP)
     run.add_argument("--mode", default="label", help="outcome of a chosen site: label (the drawn pixel's label, the paper's) or model (a draw from softmax(Theta*))")
     run.add_argument("--backend", default="laplace", help="inference back-end (default: laplace, the online logit-space Laplace)")
+    run.add_argument(
+        "--instance", default="cuprite",
+        help="bandit instance: cuprite (default; the synthetic Cuprite-like scene through the pipeline, built once "
+        "and cached in $AIF_CMAB_CACHE or ~/.cache/aif-cmab), gaussian (seeded Gaussian context pools, no scene; "
+        "quick), or an instance file written by 'aif-cmab instance build'",
+    )
     run.add_argument("--seed", type=int, default=0, help="PRNG seed of the experiment (default: 0)")
     run.add_argument("--out", default="results/results.nc", help="netCDF file to write (default: results/results.nc)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -55,6 +65,61 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("results", help="a netCDF file written by 'aif-cmab run'")
     plot.add_argument("--out", default=None, help="PNG to write (default: the results path with .png)")
     plot.add_argument("--realized", action="store_true", help="plot the realised regret instead of the pseudo-regret")
+
+    scene = sub.add_parser("scene", help="make, load or plot a hyperspectral scene (netCDF)")
+    scene_sub = scene.add_subparsers(dest="scene_command", metavar="SCENE_COMMAND", required=True)
+    synth = scene_sub.add_parser(
+        "synth", help="write the seeded synthetic Cuprite-like scene",
+        description="Two hydrothermal centres with concentric alteration zones, 2-4 of the 14 USGS endmembers per "
+        "pixel, brightness variation, noise at the stated SNR, a fine label map of mixture labels, and ragged "
+        "invalid borders (spectra and labels missing on different pixels). Written block by block.",
+    )
+    synth.add_argument("--out", required=True, help="scene netCDF to write")
+    synth.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
+    synth.add_argument("--shape", type=int, nargs=2, metavar=("HEIGHT", "WIDTH"), default=None,
+                       help="size in pixels (default: 1100 1100, room for 10 sites of 250 x 200)")
+    synth.add_argument("--paper-size", action="store_true", help="the paper's 2673 x 2389 pixels")
+    synth.add_argument("--snr", type=float, default=200.0, help="signal-to-noise ratio against each band's mean endmember reflectance (default: 200)")
+    synth.add_argument("--quiet", action="store_true", help="no progress bar")
+    envi = scene_sub.add_parser(
+        "load-envi", help="turn an ENVI cube and a label map into a scene",
+        description="Memory-maps the cube (SPy), keeps the 97 bands of the project's grid (nearest good band within "
+        "its FWHM), applies the header's reflectance scale factor and data ignore value, and writes the scene "
+        "block by block.",
+    )
+    envi.add_argument("cube", help="the cube's ENVI header (.hdr)")
+    envi.add_argument("--labels", required=True, help="label map: ENVI classification (.hdr) or GeoTIFF (.tif, needs rasterio)")
+    envi.add_argument("--label-names", default=None, help="text file with one label name per line (values 0..n-1)")
+    envi.add_argument("--image", default=None, help="the cube's image file when SPy cannot find it next to the header")
+    envi.add_argument("--nodata", type=float, default=None, help="no-data value (default: the header's data ignore value)")
+    envi.add_argument("--out", required=True, help="scene netCDF to write")
+    envi.add_argument("--quiet", action="store_true", help="no progress bar")
+    splot = scene_sub.add_parser("plot", help="false colour with sites, class map, spectra per class (PNG)")
+    splot.add_argument("scene", help="a scene netCDF")
+    splot.add_argument("--instance", default=None, help="an instance file whose sites to outline")
+    splot.add_argument("--cluster-map", default=None, help="fine_label,class CSV (default: the packaged one)")
+    splot.add_argument("--out", required=True, help="folder for the PNGs")
+
+    inst = sub.add_parser("instance", help="build a bandit instance from a scene, or plot one")
+    inst_sub = inst.add_subparsers(dest="instance_command", metavar="INSTANCE_COMMAND", required=True)
+    build = inst_sub.add_parser(
+        "build", help="scene -> PCA -> classes -> sites -> Theta* by softmax regression -> instance netCDF",
+        description="Invalid mask (missing spectra or labels), 97 bands, PCA fitted on all valid pixels, fine "
+        "labels clustered to 14 classes, K non-overlapping sites (given, or chosen greedily by class entropy among "
+        "windows with >= 90%% valid pixels), Theta*_k by softmax regression (optax Adam, 80/20 split).",
+    )
+    build.add_argument("scene", help="a scene netCDF")
+    build.add_argument("--sites", type=int, default=10, help="number of sites K to choose (default: 10)")
+    build.add_argument("--windows", default=None, help="top-left corners 'y0,x0;y0,x0;...' instead of choosing")
+    build.add_argument("--site-size", type=int, nargs=2, metavar=("HEIGHT", "WIDTH"), default=(250, 200),
+                       help="site window in pixels (default: 250 200)")
+    build.add_argument("--components", type=int, default=8, help="PCA components C (default: 8)")
+    build.add_argument("--cluster-map", default=None, help="fine_label,class CSV (default: the packaged one)")
+    build.add_argument("--seed", type=int, default=0, help="seed of the split and of Adam's minibatches (default: 0)")
+    build.add_argument("--out", required=True, help="instance netCDF to write")
+    iplot = inst_sub.add_parser("plot", help="explained variance, confusion matrices, bias histograms (PNG)")
+    iplot.add_argument("instance", help="an instance netCDF")
+    iplot.add_argument("--out", required=True, help="folder for the PNGs")
     return parser
 
 
@@ -68,7 +133,11 @@ def _run(args) -> int:
         raise ValueError(f"--runs must be positive, got {args.runs}")
     if args.steps is not None and args.steps <= 0:
         raise ValueError(f"--steps must be positive, got {args.steps}")
+    from inference.backend import get_backend
+
+    get_backend(args.backend)
     t0 = time.perf_counter()
+    instance = _instance(args.instance)
     ds = run_scenario(
         args.scenario,
         policies=args.policies,
@@ -77,6 +146,7 @@ def _run(args) -> int:
         mode=args.mode,
         seed=args.seed,
         backend=args.backend,
+        instance=instance,
         progress=not args.quiet,
     )
     path = write_netcdf(ds, args.out)
@@ -87,6 +157,17 @@ def _run(args) -> int:
         row = table.sel(policy=name)
         print(f"  {name:>8}: {float(row['mean']):7.2f} ± {float(row['sd']):5.2f}  (median {float(row['median']):.2f})")
     return 0
+
+
+def _instance(spec: str):
+    from bandits.instance import synthetic_instance
+    from bandits.scene import default_instance, open_instance
+
+    if spec == "cuprite":
+        return default_instance(progress=True)
+    if spec == "gaussian":
+        return synthetic_instance(0)
+    return open_instance(spec)
 
 
 def _plot(args) -> int:
@@ -104,6 +185,74 @@ def _plot(args) -> int:
     return 0
 
 
+def _scene(args) -> int:
+    from bandits.scene import open_scene, scene_from_envi, write_synthetic_scene
+    from bandits.scene.synthetic import DEFAULT_SHAPE, PAPER_SHAPE
+
+    t0 = time.perf_counter()
+    if args.scene_command == "synth":
+        shape = PAPER_SHAPE if args.paper_size else tuple(args.shape or DEFAULT_SHAPE)
+        if args.snr <= 0:
+            raise ValueError(f"--snr must be positive, got {args.snr}")
+        path = write_synthetic_scene(args.out, args.seed, shape, snr=args.snr, progress=not args.quiet)
+    elif args.scene_command == "load-envi":
+        names = None
+        if args.label_names:
+            with open(args.label_names) as fh:
+                names = [line.strip() for line in fh if line.strip()]
+        path = scene_from_envi(args.cube, args.labels, args.out, image_path=args.image, label_names=names,
+                               nodata=args.nodata, progress=not args.quiet)
+    else:
+        from bandits.scene import open_instance_dataset, read_cluster_map
+        from evaluation.scene_plots import scene_figures
+
+        scene = open_scene(args.scene)
+        inst = open_instance_dataset(args.instance) if args.instance else None
+        cmap = read_cluster_map(args.cluster_map) if args.cluster_map else None
+        for p in scene_figures(scene, args.out, inst, cmap):
+            print(f"wrote {p}")
+        return 0
+    scene = open_scene(path)
+    valid = scene["valid"].values & (scene["label"].values >= 0)
+    print(f"wrote {path}: {scene.sizes['y']} x {scene.sizes['x']} pixels x {scene.sizes['band']} bands, "
+          f"{valid.mean():.1%} valid, {len(set(scene['label'].values[valid].ravel().tolist()))} fine labels "
+          f"({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def _instance_command(args) -> int:
+    from bandits.scene import (
+        build_instance,
+        open_instance_dataset,
+        open_scene,
+        parse_sites,
+        read_cluster_map,
+        write_instance,
+    )
+    from evaluation.scene_plots import instance_figures
+
+    if args.instance_command == "plot":
+        for p in instance_figures(open_instance_dataset(args.instance), args.out):
+            print(f"wrote {p}")
+        return 0
+    if args.sites <= 0:
+        raise ValueError(f"--sites must be positive, got {args.sites}")
+    t0 = time.perf_counter()
+    scene = open_scene(args.scene)
+    sites = parse_sites(args.windows, tuple(args.site_size)) if args.windows else None
+    ds = build_instance(
+        scene, n_sites=args.sites, sites=sites, site_size=tuple(args.site_size), n_components=args.components,
+        cluster_map=read_cluster_map(args.cluster_map) if args.cluster_map else None, seed=args.seed,
+    )
+    path = write_instance(ds, args.out)
+    acc = ds["test_accuracy"].values
+    evr = float(ds["explained_variance_ratio"].values[: args.components].sum())
+    print(f"wrote {path} ({time.perf_counter() - t0:.1f} s): {ds.sizes['arm']} sites, {ds.sizes['pixel']} pixels max, "
+          f"explained variance at {args.components} components {evr:.4f}")
+    print(f"test accuracy per site: mean {acc.mean():.1%}, min {acc.min():.1%}, max {acc.max():.1%}")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -111,7 +260,7 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     try:
-        return {"run": _run, "plot": _plot}[args.command](args)
+        return {"run": _run, "plot": _plot, "scene": _scene, "instance": _instance_command}[args.command](args)
     except (ValueError, OSError) as err:
         print(f"aif-cmab {args.command}: error: {err}", file=sys.stderr)
         return 2

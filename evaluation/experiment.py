@@ -1,6 +1,6 @@
 """One call from a scenario to a results Dataset: the path the CLI and notebooks take."""
 
-from bandits.instance import BanditInstance, synthetic_instance
+from bandits.instance import BanditInstance
 from bandits.policies import make_policy, parse_policies
 from evaluation.results import to_dataset
 from evaluation.runner import ExperimentConfig, run_experiment
@@ -34,7 +34,8 @@ def run_scenario(
     seed : int
     backend : str
     instance : BanditInstance, optional
-        Defaults to :func:`bandits.synthetic_instance` with ``seed=0``.
+        Defaults to :func:`bandits.scene.default_instance`, the synthetic
+        Cuprite-like scene through the pipeline (built once, then cached).
     """
     spec = get_scenario(scenario)
     if isinstance(policies, str):
@@ -44,7 +45,10 @@ def run_scenario(
     config = ExperimentConfig(
         n_runs=n_runs, n_steps=spec.n_steps if n_steps is None else n_steps, mode=mode, seed=seed, backend=backend
     )
-    instance = synthetic_instance(0) if instance is None else instance
+    if instance is None:
+        from bandits.scene import default_instance
+
+        instance = default_instance(progress=progress)
     preferences, targets = spec.schedule(instance, config.n_steps)
     draws, results = run_experiment(instance, policies, preferences, targets, config, progress=progress)
     return to_dataset(

@@ -18,8 +18,6 @@ as JSON strings, so the file stays netCDF-safe.
 """
 
 import json
-import os
-import tempfile
 from dataclasses import asdict, is_dataclass
 from importlib import metadata
 from pathlib import Path
@@ -27,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from bandits.netcdf import write_netcdf  # noqa: F401  (re-exported: evaluation.results.write_netcdf)
 from evaluation.metrics import oracle_reward, pseudo_regret
 
 _PACKAGES = ("aif-cmab", "jax", "jaxlib", "numpyro", "numpy", "xarray", "arviz", "netCDF4")
@@ -101,21 +100,6 @@ def to_dataset(instance, draws, results: dict, preferences, targets, config, ext
 
 def _jsonable(config) -> dict:
     return asdict(config) if is_dataclass(config) else dict(config)
-
-
-def write_netcdf(ds: xr.Dataset, path) -> Path:
-    """Write ``ds`` atomically (temporary file, then rename) with the netCDF4 engine."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        ds.to_netcdf(tmp, engine="netcdf4")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return path
 
 
 def open_results(path) -> xr.Dataset:

@@ -1,0 +1,226 @@
+"""The offline pipeline: scene -> bandit instance.
+
+Steps, each a function of its own module:
+
+1. invalid mask: missing spectra or missing labels (:func:`bandits.scene.format.valid_pixels`);
+2. band selection to the 97-band grid when the scene has other bands (:func:`bandits.scene.envi.match_bands`);
+3. PCA to ``n_components`` fitted on all valid pixels in one chunked pass (:func:`bandits.scene.pca.fit_pca`);
+4. label clustering fine -> 14 classes (:func:`bandits.scene.labels.cluster_labels`);
+5. site selection (:func:`bandits.scene.sites.choose_sites`, or given windows checked by :func:`~bandits.scene.sites.check_sites`);
+6. per-site datasets: the PCA scores and classes of each site's valid pixels;
+7. ground truth Theta*_k by softmax regression (:func:`bandits.scene.ground_truth.fit_softmax_regression`).
+
+The result is an instance Dataset (netCDF): ``theta (arm, coef, outcome)``,
+``contexts (arm, pixel, feature)`` (NaN padding), ``labels (arm, pixel)`` (-1
+padding), ``n_pixels (arm)``, ``pixel_y``/``pixel_x (arm, pixel)`` (scene
+coordinates of each context), ``train_accuracy``/``test_accuracy (arm)``,
+``confusion (arm, true_class, predicted_class)``, ``explained_variance_ratio
+(component)`` (all components), the PCA model (``pca_mean (band)``,
+``pca_components (feature, band)``), the site windows (``site_y0``,
+``site_x0``, ``site_height``, ``site_width (arm)``) and the provenance in attrs.
+"""
+
+import json
+import time
+from importlib import metadata
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from bandits.instance import MINERAL_CLASSES, BanditInstance
+from bandits.netcdf import write_netcdf
+from bandits.scene.format import valid_pixels, validate_scene
+from bandits.scene.ground_truth import fit_softmax_regression
+from bandits.scene.labels import cluster_labels, read_cluster_map
+from bandits.scene.pca import fit_pca, scene_blocks
+from bandits.scene.sites import SITE_SHAPE, Site, check_sites, choose_sites
+
+
+def select_scene_bands(scene: xr.Dataset, wavelengths=None) -> xr.Dataset:
+    """The scene restricted to the bands nearest ``wavelengths`` (default: the 97-band grid).
+
+    A scene already on that grid is returned as it is. The cube stays lazy.
+    """
+    from bandits.scene.endmembers import load_endmembers
+    from bandits.scene.envi import match_bands
+
+    targets = load_endmembers().wavelength if wavelengths is None else np.asarray(wavelengths, float)
+    have = scene["wavelength"].values
+    if have.size == targets.size and np.allclose(have, targets, atol=0.5):
+        return scene
+    fwhm = scene["fwhm"].values if "fwhm" in scene else None
+    bands = match_bands(have, np.ones(have.size, bool), targets, fwhm=fwhm)
+    return scene.isel(band=bands)
+
+
+def build_instance(
+    scene: xr.Dataset,
+    *,
+    n_sites: int = 10,
+    sites: list[Site] | None = None,
+    site_size: tuple[int, int] = SITE_SHAPE,
+    n_components: int = 8,
+    cluster_map: dict | None = None,
+    min_valid: int = 1000,
+    min_valid_fraction: float = 0.9,
+    n_steps: int = 4000,
+    batch_size: int = 1024,
+    learning_rate: float = 0.05,
+    seed: int = 0,
+    progress: bool = False,
+) -> xr.Dataset:
+    """Run the pipeline (module docstring) and return the instance Dataset.
+
+    Raises
+    ------
+    ValueError
+        For sites that overlap, leave the scene or hold fewer than
+        ``min_valid`` valid pixels, and for a cluster map that misses a fine
+        label of the scene.
+    """
+    t0 = time.perf_counter()
+    timings = {}
+    validate_scene(scene)
+    scene = select_scene_bands(scene)
+    valid = valid_pixels(scene)
+    names = [str(n) for n in scene["label_name"].values]
+    cluster_map = read_cluster_map() if cluster_map is None else cluster_map
+    classes = cluster_labels(scene["label"].values, names, cluster_map)
+    timings["mask_and_clusters"] = time.perf_counter() - t0
+
+    t = time.perf_counter()
+    pca = fit_pca(scene_blocks(scene["reflectance"].variable, valid), n_components)
+    timings["pca"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    shape = valid.shape
+    site_rule = "given windows"
+    if sites is None:
+        site_rule = f"greedy by class entropy, >= {min_valid_fraction:.0%} valid, stride 50"
+        sites = choose_sites(valid, classes, n_sites, size=site_size, min_valid_fraction=min_valid_fraction)
+    check_sites(sites, shape, valid, min_valid=min_valid)
+    pools, labels, coords = [], [], []
+    for site in sites:
+        rows, cols = site.slices()
+        cube = np.asarray(scene["reflectance"].variable[rows, cols].values, float)
+        mask = valid[rows, cols]
+        yy, xx = np.nonzero(mask)
+        pools.append(pca.transform(cube[mask]))
+        labels.append(classes[rows, cols][mask])
+        coords.append((yy + site.y0, xx + site.x0))
+    n_pixels = np.array([len(p) for p in pools])
+    p_max = int(n_pixels.max())
+    contexts = np.full((len(sites), p_max, n_components), np.nan)
+    label_arr = np.full((len(sites), p_max), -1, np.int32)
+    pixel_y = np.full((len(sites), p_max), -1, np.int32)
+    pixel_x = np.full((len(sites), p_max), -1, np.int32)
+    for k, (pool, lab, (yy, xx)) in enumerate(zip(pools, labels, coords)):
+        contexts[k, : len(pool)] = pool
+        label_arr[k, : len(pool)] = lab
+        pixel_y[k, : len(pool)], pixel_x[k, : len(pool)] = yy, xx
+    timings["sites"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    fit = fit_softmax_regression(
+        np.nan_to_num(contexts), np.maximum(label_arr, 0), n_pixels, len(MINERAL_CLASSES),
+        n_steps=n_steps, batch_size=batch_size, learning_rate=learning_rate, seed=seed,
+    )
+    timings["softmax_regression"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t0
+
+    features = [f"pc{i + 1}" for i in range(n_components)]
+    provenance = {
+        "scene": {k: v for k, v in scene.attrs.items()},
+        "pipeline": {
+            "n_components": n_components, "site_size": list(site_size), "min_valid": min_valid,
+            "min_valid_fraction": min_valid_fraction, "site_rule": site_rule,
+            "softmax_regression": {"optimizer": "optax.adam", "learning_rate": learning_rate, "n_steps": n_steps, "batch_size": batch_size,
+                                   "train_fraction": 0.8, "seed": seed},
+        },
+        "timings_seconds": {k: round(v, 3) for k, v in timings.items()},
+        "versions": {p: metadata.version(p) for p in ("aif-cmab", "jax", "optax", "xarray", "spectral")},
+    }
+    return xr.Dataset(
+        {
+            "theta": (("arm", "coef", "outcome"), fit.theta, {"long_name": "best-fit softmax parameters Theta*_k"}),
+            "contexts": (("arm", "pixel", "feature"), contexts, {"long_name": "PCA scores of valid site pixels"}),
+            "labels": (("arm", "pixel"), label_arr, {"long_name": "class index, -1 for padding"}),
+            "n_pixels": ("arm", n_pixels),
+            "pixel_y": (("arm", "pixel"), pixel_y),
+            "pixel_x": (("arm", "pixel"), pixel_x),
+            "train_accuracy": ("arm", fit.train_accuracy),
+            "test_accuracy": ("arm", fit.test_accuracy),
+            "confusion": (("arm", "true_class", "predicted_class"), fit.confusion),
+            "fit_loss": (("arm", "adam_step"), fit.loss),
+            "explained_variance_ratio": ("component", pca.explained_variance_ratio),
+            "pca_mean": ("band", pca.mean),
+            "pca_components": (("feature", "band"), pca.components),
+            "wavelength": ("band", scene["wavelength"].values, {"units": "nm"}),
+            "site_y0": ("arm", np.array([s.y0 for s in sites])),
+            "site_x0": ("arm", np.array([s.x0 for s in sites])),
+            "site_height": ("arm", np.array([s.height for s in sites])),
+            "site_width": ("arm", np.array([s.width for s in sites])),
+        },
+        coords={
+            "arm": [s.name for s in sites],
+            "outcome": list(MINERAL_CLASSES),
+            "true_class": list(MINERAL_CLASSES),
+            "predicted_class": list(MINERAL_CLASSES),
+            "coef": features + ["bias"],
+            "feature": features,
+            "component": np.arange(1, pca.explained_variance_ratio.size + 1),
+        },
+        attrs={"kind": "aif-cmab instance", "provenance": json.dumps(provenance, default=_json_default), "pca_n_samples": pca.n_samples},
+    )
+
+
+def _json_default(value):
+    """numpy scalars and arrays (as netCDF attributes come back) to plain JSON."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable")
+
+
+def write_instance(ds: xr.Dataset, path) -> Path:
+    """Write an instance Dataset atomically (netCDF4)."""
+    return write_netcdf(ds, path)
+
+
+def open_instance_dataset(path) -> xr.Dataset:
+    """Open an instance file into memory.
+
+    Raises
+    ------
+    ValueError
+        If the file is missing or not an instance file.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"no such instance file: {path}")
+    with xr.open_dataset(path, engine="netcdf4") as ds:
+        ds = ds.load()
+    if ds.attrs.get("kind") != "aif-cmab instance":
+        raise ValueError(f"{path} is not an aif-cmab instance file (build one with 'aif-cmab instance build')")
+    return ds
+
+
+def instance_from_dataset(ds: xr.Dataset) -> BanditInstance:
+    """The :class:`~bandits.instance.BanditInstance` an instance Dataset describes."""
+    provenance = json.loads(ds.attrs.get("provenance", "{}"))
+    return BanditInstance(
+        theta=ds["theta"].values,
+        contexts=np.nan_to_num(ds["contexts"].values),
+        labels=np.maximum(ds["labels"].values, 0),
+        n_pixels=ds["n_pixels"].values,
+        label_names=tuple(str(v) for v in ds["outcome"].values),
+        site_names=tuple(str(v) for v in ds["arm"].values),
+        provenance=provenance,
+    )
+
+
+def open_instance(path) -> BanditInstance:
+    """Read an instance file written by :func:`write_instance`."""
+    return instance_from_dataset(open_instance_dataset(path))

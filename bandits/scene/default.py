@@ -1,0 +1,50 @@
+"""The default instance: the synthetic Cuprite-like scene through the pipeline, built once and cached.
+
+The cache file is ``$AIF_CMAB_CACHE/cuprite-synthetic-<fingerprint>.nc``
+(default ``~/.cache/aif-cmab``). The fingerprint hashes the scene and
+pipeline code and data files of :mod:`bandits.scene`, so a change to any of
+them builds a new instance instead of reusing a stale one.
+"""
+
+import hashlib
+import os
+from importlib import resources
+from pathlib import Path
+
+from bandits.instance import BanditInstance
+
+SEED = 0
+
+
+def cache_dir() -> Path:
+    """``$AIF_CMAB_CACHE``, else ``~/.cache/aif-cmab``."""
+    return Path(os.environ.get("AIF_CMAB_CACHE") or Path.home() / ".cache" / "aif-cmab")
+
+
+def pipeline_fingerprint() -> str:
+    """12 hex digits of SHA-256 over the source and data files of :mod:`bandits.scene`."""
+    digest = hashlib.sha256()
+    root = resources.files("bandits.scene")
+    files = sorted([p for p in root.iterdir() if p.name.endswith(".py")] + list((root / "data").iterdir()), key=lambda p: p.name)
+    for path in files:
+        if path.is_file():
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
+
+
+def default_instance_path() -> Path:
+    return cache_dir() / f"cuprite-synthetic-seed{SEED}-{pipeline_fingerprint()}.nc"
+
+
+def default_instance(progress: bool = False) -> BanditInstance:
+    """The default instance, read from the cache or built (about 20 s) and cached."""
+    from bandits.scene.build import build_instance, open_instance, write_instance
+    from bandits.scene.synthetic import synthetic_scene
+
+    path = default_instance_path()
+    if not path.exists():
+        if progress:
+            print(f"building the default instance (synthetic Cuprite-like scene, seed {SEED}) into {path}")
+        write_instance(build_instance(synthetic_scene(SEED), progress=progress), path)
+    return open_instance(path)

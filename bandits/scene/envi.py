@@ -1,0 +1,259 @@
+"""Loaders for real data: ENVI cubes (SPy, memory-mapped), ENVI classification maps, GeoTIFF label maps.
+
+Nothing here unpickles or evaluates file content: ENVI headers are parsed as
+text by SPy, images are memory-mapped raw arrays, GeoTIFFs are read by
+rasterio (an optional extra: ``pip install aif-cmab[geotiff]``).
+
+An AVIRIS-NG cube of 2673 x 2389 x 432 float32 is 11 GB. :func:`scene_from_envi`
+reads it through a memory map a block of rows at a time, keeps the requested
+bands only, scales to reflectance factor, turns the no-data value into NaN and
+writes the scene file block by block, so memory stays at one block.
+"""
+
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from bandits.scene.format import write_scene_blocks
+
+_MICRONS = {"micrometers", "micrometer", "microns", "micron", "um", "µm"}
+
+
+class EnviCube(NamedTuple):
+    """A memory-mapped ENVI cube and what its header says about it.
+
+    Attributes
+    ----------
+    data : numpy.memmap, (lines, samples, bands)
+        Raw values (BIP view whatever the file's interleave).
+    wavelength, fwhm : ndarray, (bands,)
+        In nm (converted from micrometres when the header says so).
+    good : ndarray of bool, (bands,)
+        The bad-band list; all True when the header has none.
+    scale : float
+        Raw value / scale = reflectance factor (``reflectance scale factor``, else 1).
+    nodata : float or None
+        The header's ``data ignore value``.
+    """
+
+    data: np.ndarray
+    wavelength: np.ndarray
+    fwhm: np.ndarray
+    good: np.ndarray
+    scale: float
+    nodata: float | None
+
+
+def _bands_from_metadata(meta: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    if "wavelength" not in meta:
+        raise ValueError("the ENVI header has no wavelength list")
+    wavelength = np.asarray(meta["wavelength"], float)
+    fwhm = np.asarray(meta["fwhm"], float) if "fwhm" in meta else np.full_like(wavelength, np.nan)
+    unit = str(meta.get("wavelength units", "")).strip().lower()
+    if unit in _MICRONS or (unit == "" and wavelength.max() < 100):
+        wavelength, fwhm = wavelength * 1000.0, fwhm * 1000.0
+    good = np.asarray(meta["bbl"], float) > 0 if "bbl" in meta else np.ones(wavelength.size, bool)
+    if good.size != wavelength.size or fwhm.size != wavelength.size:
+        raise ValueError("the ENVI header's wavelength, fwhm and bbl lists differ in length")
+    return wavelength, fwhm, good
+
+
+def read_header_bands(hdr_path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Band centres (nm), FWHM (nm) and the bad-band list (bool) of an ENVI header."""
+    from spectral.io import envi
+
+    return _bands_from_metadata(envi.read_envi_header(str(hdr_path)))
+
+
+def open_envi_cube(hdr_path, image_path=None) -> EnviCube:
+    """Memory-map an ENVI cube.
+
+    Raises
+    ------
+    ValueError
+        If the header or image is missing or the header lacks wavelengths.
+    """
+    from spectral.io import envi
+
+    hdr_path = Path(hdr_path)
+    if not hdr_path.exists():
+        raise ValueError(f"no such ENVI header: {hdr_path}")
+    try:
+        img = envi.open(str(hdr_path), None if image_path is None else str(image_path))
+    except envi.EnviDataFileNotFoundError as err:
+        raise ValueError(str(err)) from None
+    meta = img.metadata
+    wavelength, fwhm, good = _bands_from_metadata(meta)
+    scale = float(meta.get("reflectance scale factor", 1.0))
+    nodata = meta.get("data ignore value")
+    return EnviCube(
+        img.open_memmap(interleave="bip"), wavelength, fwhm, good, scale, None if nodata is None else float(nodata)
+    )
+
+
+def match_bands(wavelength, good, targets, *, fwhm=None) -> np.ndarray:
+    """For each target wavelength, the index of the nearest good band.
+
+    A target is covered when the nearest good band lies within its FWHM (or,
+    without FWHM, within the local band spacing).
+
+    Raises
+    ------
+    ValueError
+        If a target is not covered, or two targets fall on one band.
+    """
+    wavelength = np.asarray(wavelength, float)
+    candidates = np.flatnonzero(np.asarray(good, bool))
+    if candidates.size == 0:
+        raise ValueError("the cube has no good band")
+    targets = np.asarray(targets, float)
+    cw = wavelength[candidates]
+    nearest = candidates[np.argmin(np.abs(cw[None, :] - targets[:, None]), axis=1)]
+    if fwhm is not None and np.all(np.isfinite(fwhm)):
+        tolerance = np.asarray(fwhm, float)[nearest]
+    else:
+        tolerance = np.full(targets.shape, np.median(np.diff(wavelength)) if wavelength.size > 1 else np.inf)
+    miss = np.abs(wavelength[nearest] - targets) > tolerance
+    if np.any(miss):
+        bad = targets[miss]
+        raise ValueError(
+            f"the cube's good bands ({cw.min():.0f}-{cw.max():.0f} nm) do not cover {miss.sum()} requested "
+            f"band(s), e.g. {bad[0]:.1f} nm"
+        )
+    if np.unique(nearest).size != nearest.size:
+        raise ValueError("two requested bands fall on the same cube band; the cube is coarser than the band grid")
+    return nearest
+
+
+def read_label_map(path, names=None) -> tuple[np.ndarray, tuple]:
+    """Read a label map: an ENVI classification file or (with rasterio) a GeoTIFF.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``.hdr`` of an ENVI classification (class names from its header; class 0
+        called "Unclassified" becomes -1), or a ``.tif``/``.tiff``.
+    names : sequence of str, optional
+        Label names for the values 0..n-1 (required for a GeoTIFF unless
+        ``class_<v>`` names will do). Negative values and the GeoTIFF's nodata
+        become -1.
+
+    Returns
+    -------
+    label : ndarray of int32, (y, x)
+    names : tuple of str
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"no such label map: {path}")
+    if path.suffix.lower() in (".tif", ".tiff"):
+        try:
+            import rasterio
+        except ImportError:
+            raise ValueError("reading GeoTIFF label maps needs rasterio: pip install 'aif-cmab[geotiff]'") from None
+        with rasterio.open(path) as src:
+            raw = src.read(1)
+            nodata = src.nodata
+        label = raw.astype(np.int64)
+        if nodata is not None:
+            label[raw == nodata] = -1
+        offset = 0
+    else:
+        from spectral.io import envi
+
+        img = envi.open(str(path))
+        raw = np.asarray(img.open_memmap(interleave="bip"))
+        if raw.ndim == 3:
+            if raw.shape[2] != 1:
+                raise ValueError(f"a label map must have one band, {path} has {raw.shape[2]}")
+            raw = raw[:, :, 0]
+        label = raw.astype(np.int64)
+        header_names = img.metadata.get("class names")
+        offset = 0
+        if names is None and header_names is not None:
+            names = list(header_names)
+            if names and names[0].strip().lower() == "unclassified":
+                names, offset = names[1:], 1
+    label = np.where(label < offset, -1, label - offset)
+    n_max = int(label.max()) + 1 if label.size else 0
+    if names is None:
+        names = [f"class_{v + offset}" for v in range(n_max)]
+    if n_max > len(names):
+        raise ValueError(f"label value {n_max - 1 + offset} has no name ({len(names)} names given)")
+    return label.astype(np.int32), tuple(str(n).strip() for n in names)
+
+
+def scene_from_envi(
+    hdr_path,
+    labels,
+    out,
+    *,
+    image_path=None,
+    label_names=None,
+    band_wavelengths=None,
+    nodata=None,
+    block_rows: int = 64,
+    progress: bool = False,
+) -> Path:
+    """Write a scene file from an ENVI cube and a label map.
+
+    Parameters
+    ----------
+    hdr_path : path
+        The cube's ENVI header.
+    labels : path or ndarray
+        A label map file (see :func:`read_label_map`) or a ``(y, x)`` int array
+        (then ``label_names`` is required).
+    out : path
+        The scene netCDF to write.
+    band_wavelengths : array_like, optional
+        Bands to keep (nm); default the project's 97-band grid
+        (:func:`bandits.scene.endmembers.load_endmembers`).
+    nodata : float, optional
+        Overrides the header's ``data ignore value``. Pixels where any kept band
+        equals it or is not finite get no spectrum.
+
+    Raises
+    ------
+    ValueError
+        If the label map's shape differs from the cube's, or the cube's
+        wavelengths do not cover the requested bands.
+    """
+    from bandits.scene.endmembers import load_endmembers
+
+    cube = open_envi_cube(hdr_path, image_path)
+    if isinstance(labels, (str, Path)):
+        label, names = read_label_map(labels, label_names)
+    else:
+        if label_names is None:
+            raise ValueError("label_names are needed with a label array")
+        label, names = np.asarray(labels, np.int32), tuple(label_names)
+    lines, samples, _ = cube.data.shape
+    if label.shape != (lines, samples):
+        raise ValueError(f"label map shape {label.shape} differs from the cube's {(lines, samples)}")
+    targets = load_endmembers().wavelength if band_wavelengths is None else np.asarray(band_wavelengths, float)
+    bands = match_bands(cube.wavelength, cube.good, targets, fwhm=cube.fwhm)
+    ignore = cube.nodata if nodata is None else float(nodata)
+
+    def blocks(y0, y1):
+        raw = np.asarray(cube.data[y0:y1][:, :, bands], np.float32)
+        missing = ~np.isfinite(raw)
+        if ignore is not None:
+            missing |= raw == np.float32(ignore)
+        refl = raw / np.float32(cube.scale)
+        refl[missing.any(axis=-1)] = np.nan
+        return refl
+
+    attrs = {
+        "source": "ENVI cube",
+        "cube": str(Path(hdr_path).resolve()),
+        "labels": str(labels) if isinstance(labels, (str, Path)) else "array",
+        "source_band_index": bands.tolist(),
+        "reflectance_scale_factor": cube.scale,
+        "data_ignore_value": "none" if ignore is None else ignore,
+    }
+    return write_scene_blocks(
+        out, blocks, shape=(lines, samples), wavelength=cube.wavelength[bands], fwhm=cube.fwhm[bands],
+        label=label, label_names=names, attrs=attrs, block_rows=block_rows, progress=progress,
+    )
