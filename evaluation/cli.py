@@ -118,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--seed", type=int, default=0, help="seed of the split and of Adam's minibatches (default: 0)")
     build.add_argument("--out", required=True, help="instance netCDF to write")
     iplot = inst_sub.add_parser("plot", help="explained variance, confusion matrices, bias histograms (PNG)")
-    iplot.add_argument("instance", help="an instance netCDF")
+    iplot.add_argument("instance", help="an instance netCDF, or cuprite for the default (cached) instance")
     iplot.add_argument("--out", required=True, help="folder for the PNGs")
     return parser
 
@@ -232,6 +232,11 @@ def _instance_command(args) -> int:
     from evaluation.scene_plots import instance_figures
 
     if args.instance_command == "plot":
+        if args.instance == "cuprite":
+            from bandits.scene.default import default_instance, default_instance_path
+
+            default_instance(progress=True)
+            args.instance = default_instance_path()
         for p in instance_figures(open_instance_dataset(args.instance), args.out):
             print(f"wrote {p}")
         return 0

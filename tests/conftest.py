@@ -4,6 +4,8 @@ import os
 
 os.environ.setdefault("JAX_ENABLE_X64", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
+# The default instance is built once per test session into a private cache (not ~/.cache).
+os.environ.setdefault("AIF_CMAB_CACHE", __import__("tempfile").mkdtemp(prefix="aif-cmab-cache-"))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -71,3 +73,23 @@ def rng():
 
 
 __all__ = ["dense_laplace", "flatten_theta", "gaussian_state_objective", "laplace_update", "prior_belief", "program_objective"]
+
+
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+CROPS = ("ang20150420t182808_corr_v1e_img_4200-4210_70-80", "ang20140912t192359_corr_v1c_img_2580-2590_540-550")
+
+
+@pytest.fixture(scope="session")
+def small_scene():
+    """A 300 x 400 synthetic Cuprite-like scene, in memory."""
+    from bandits.scene import synthetic_scene
+
+    return synthetic_scene(0, shape=(300, 400))
+
+
+@pytest.fixture(scope="session")
+def small_instance_ds(small_scene):
+    """Three 100 x 80 sites of the small scene through the whole pipeline."""
+    from bandits.scene import build_instance
+
+    return build_instance(small_scene, n_sites=3, site_size=(100, 80), n_steps=3000)

@@ -19,7 +19,7 @@ def test_help_explains_every_command():
 
 def test_run_then_plot(tmp_path, capsys):
     nc = tmp_path / "r.nc"
-    assert main(["run", "--scenario", "dynamic", "--runs", "2", "--steps", "6", "--policies", "ucb,oracle", "--out", str(nc), "--quiet"]) == 0
+    assert main(["run", "--scenario", "dynamic", "--runs", "2", "--steps", "6", "--policies", "ucb,oracle", "--instance", "gaussian", "--out", str(nc), "--quiet"]) == 0
     assert "final cumulative pseudo-regret" in capsys.readouterr().out
     assert xr.open_dataset(nc).sizes["step"] == 6
     png = tmp_path / "r.png"
@@ -37,9 +37,35 @@ def test_run_then_plot(tmp_path, capsys):
         (["run", "--steps", "-1"], "--steps must be positive"),
         (["run", "--backend", "hmc"], "unknown back-end 'hmc'"),
         (["plot", "missing.nc"], "no such results file"),
+        (["run", "--instance", "missing.nc"], "no such instance file"),
+        (["instance", "build", "missing.nc", "--out", "i.nc"], "no such scene file"),
+        (["scene", "load-envi", "missing.hdr", "--labels", "l.hdr", "--out", "s.nc"], "no such ENVI header"),
+        (["scene", "synth", "--shape", "10", "10", "--out", "s.nc"], "at least 20 x 20"),
     ],
 )
 def test_bad_input_is_one_line_without_traceback(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_scene_to_instance_to_run(tmp_path, capsys):
+    scene, inst = tmp_path / "scene.nc", tmp_path / "inst.nc"
+    assert main(["scene", "synth", "--shape", "260", "300", "--seed", "2", "--out", str(scene), "--quiet"]) == 0
+    assert "260 x 300 pixels x 97 bands" in capsys.readouterr().out
+    assert main(["instance", "build", str(scene), "--windows", "0,0;0,150", "--site-size", "120", "100", "--out", str(inst)]) == 0
+    out = capsys.readouterr().out
+    assert "2 sites" in out and "test accuracy per site" in out
+    assert main(["run", "--instance", str(inst), "--runs", "2", "--steps", "4", "--policies", "ts,oracle",
+                 "--out", str(tmp_path / "r.nc"), "--quiet"]) == 0
+    assert xr.open_dataset(tmp_path / "r.nc").sizes["arm"] == 2
+    assert main(["instance", "plot", str(inst), "--out", str(tmp_path / "figs")]) == 0
+    assert main(["scene", "plot", str(scene), "--instance", str(inst), "--out", str(tmp_path / "figs")]) == 0
+    for name in ("explained_variance", "confusion_matrices", "bias_histograms", "false_colour", "class_map", "class_spectra"):
+        assert (tmp_path / "figs" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+    # overlapping windows and a cluster map without the scene's labels give one-line errors
+    assert main(["instance", "build", str(scene), "--windows", "0,0;50,50", "--site-size", "120", "100", "--out", str(inst)]) == 2
+    assert "overlap" in capsys.readouterr().err
+    (tmp_path / "c.csv").write_text("fine_label,class\nkaolinite,kaolinite\n")
+    assert main(["instance", "build", str(scene), "--cluster-map", str(tmp_path / "c.csv"), "--out", str(inst)]) == 2
+    assert "the cluster map misses" in capsys.readouterr().err
