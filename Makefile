@@ -1,4 +1,5 @@
-# make run   set up .venv (when missing) and run the paper's two experiments into results/
+# make run   set up .venv (when missing), build (or reuse) the default instance from the synthetic
+#            Cuprite-like scene, and run the paper's two experiments into results/
 # make test  set up .venv (when missing) and run the test suite
 #
 # A Python >= 3.12 is needed (ArviZ 1.x and a current jax need it). The first one
@@ -24,6 +25,7 @@ $(BIN)/.installed: pyproject.toml
 	@touch $@
 
 run: $(BIN)/.installed
+	$(BIN)/aif-cmab instance plot cuprite --out $(RESULTS)/instance
 	$(BIN)/aif-cmab run --scenario stationary --runs $(RUNS) --steps 100 --out $(RESULTS)/stationary.nc
 	$(BIN)/aif-cmab plot $(RESULTS)/stationary.nc --out $(RESULTS)/stationary.png
 	$(BIN)/aif-cmab run --scenario dynamic --runs $(RUNS) --steps 150 --out $(RESULTS)/dynamic.nc

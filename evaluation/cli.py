@@ -117,6 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     build.add_argument("--cluster-map", default=None, help="fine_label,class CSV (default: the packaged one)")
     build.add_argument("--seed", type=int, default=0, help="seed of the split and of Adam's minibatches (default: 0)")
     build.add_argument("--out", required=True, help="instance netCDF to write")
+    build.add_argument("--quiet", action="store_true", help="no progress bar")
     iplot = inst_sub.add_parser("plot", help="explained variance, confusion matrices, bias histograms (PNG)")
     iplot.add_argument("instance", help="an instance netCDF, or cuprite for the default (cached) instance")
     iplot.add_argument("--out", required=True, help="folder for the PNGs")
@@ -133,9 +134,14 @@ def _run(args) -> int:
         raise ValueError(f"--runs must be positive, got {args.runs}")
     if args.steps is not None and args.steps <= 0:
         raise ValueError(f"--steps must be positive, got {args.steps}")
+    from bandits.policies import parse_policies
+    from evaluation.scenarios import get_scenario
     from inference.backend import get_backend
 
+    # Check every name before the (possibly slow) instance is built.
     get_backend(args.backend)
+    get_scenario(args.scenario)
+    parse_policies(args.policies)
     t0 = time.perf_counter()
     instance = _instance(args.instance)
     ds = run_scenario(
@@ -248,6 +254,7 @@ def _instance_command(args) -> int:
     ds = build_instance(
         scene, n_sites=args.sites, sites=sites, site_size=tuple(args.site_size), n_components=args.components,
         cluster_map=read_cluster_map(args.cluster_map) if args.cluster_map else None, seed=args.seed,
+        progress=not args.quiet,
     )
     path = write_instance(ds, args.out)
     acc = ds["test_accuracy"].values

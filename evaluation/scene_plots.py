@@ -157,8 +157,9 @@ def plot_confusion_matrices(instance_ds, path):
 
 
 def plot_bias_histograms(instance_ds, path):
-    """Histogram of the 14 learned biases per site (paper Fig. 9); absent classes sit far left."""
+    """Histogram of the 14 learned biases per site (paper Fig. 9), classes absent from the site in orange."""
     bias = instance_ds["theta"].values[:, -1, :]
+    labels, n_pixels = instance_ds["labels"].values, instance_ds["n_pixels"].values
     rows, cols = _site_grid(bias.shape[0])
     fig, axes = plt.subplots(rows, cols, figsize=(3 * cols, 2.4 * rows), squeeze=False, sharex=True)
     edges = np.linspace(min(bias.min(), -1.0), max(bias.max(), 1.0), 25)
@@ -166,8 +167,12 @@ def plot_bias_histograms(instance_ds, path):
         if k >= bias.shape[0]:
             ax.axis("off")
             continue
-        ax.hist(bias[k], bins=edges, color="tab:blue")
+        present = np.bincount(labels[k, : n_pixels[k]], minlength=bias.shape[1]) > 0
+        ax.hist([bias[k][present], bias[k][~present]], bins=edges, stacked=True,
+                color=["tab:blue", "tab:orange"], label=["present", "absent"])
         ax.set_title(str(instance_ds["arm"].values[k]), fontsize=8)
+        if k == 0:
+            ax.legend(fontsize=7)
     fig.supxlabel("learned bias")
     return _save(fig, path)
 

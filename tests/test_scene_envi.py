@@ -91,7 +91,8 @@ def test_geotiff_label_map(tmp_path):
     values = np.arange(20, dtype=np.int16).reshape(4, 5) % 3
     values[0, 0] = 255
     path = tmp_path / "labels.tif"
-    with rasterio.open(path, "w", driver="GTiff", height=4, width=5, count=1, dtype="int16", nodata=255) as dst:
+    transform = rasterio.transform.from_origin(0.0, 4.0, 1.0, 1.0)
+    with rasterio.open(path, "w", driver="GTiff", height=4, width=5, count=1, dtype="int16", nodata=255, transform=transform) as dst:
         dst.write(values, 1)
     label, names = read_label_map(path, names=["a", "b", "c"])
     expected = values.astype(int)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from bandits.scene import open_scene, read_cluster_map, synthetic_scene, write_synthetic_scene
+from bandits.scene import open_scene, read_cluster_map, synthetic_scene, write_scene, write_synthetic_scene
 from bandits.scene.endmembers import load_endmembers
 from bandits.scene.format import make_scene
 from bandits.scene.synthetic import abundances, scene_fields
@@ -15,6 +15,10 @@ def test_same_seed_same_scene_and_streaming_matches_memory(tmp_path, small_scene
     np.testing.assert_array_equal(streamed["reflectance"].values, small_scene["reflectance"].values)
     np.testing.assert_array_equal(streamed["label"].values, small_scene["label"].values)
     np.testing.assert_array_equal(streamed["valid"].values, small_scene["valid"].values)
+    again = open_scene(write_scene(small_scene, tmp_path / "again.nc"))
+    assert again["reflectance"].dtype == np.float32 and again["valid"].dtype == bool
+    np.testing.assert_array_equal(again["reflectance"].values, small_scene["reflectance"].values)
+    assert list(again["label_name"].values) == list(small_scene["label_name"].values)
     other = synthetic_scene(1, shape=(300, 400))
     assert np.mean(other["label"].values == small_scene["label"].values) < 0.5
 

@@ -90,7 +90,7 @@ def build_instance(
     timings["mask_and_clusters"] = time.perf_counter() - t0
 
     t = time.perf_counter()
-    pca = fit_pca(scene_blocks(scene["reflectance"].variable, valid), n_components)
+    pca = fit_pca(scene_blocks(scene["reflectance"].variable, valid, progress=progress), n_components)
     timings["pca"] = time.perf_counter() - t
 
     t = time.perf_counter()

@@ -89,10 +89,12 @@ def fit_pca(blocks: Iterable[np.ndarray], n_components: int = 8) -> PCAModel:
     return PCAModel(shift + delta, components, eigval, eigval / eigval.sum(), n)
 
 
-def scene_blocks(reflectance, valid, block_rows: int = 128):
+def scene_blocks(reflectance, valid, block_rows: int = 128, progress: bool = False):
     """Yield the valid spectra of a (lazy) ``(y, x, band)`` cube, ``block_rows`` rows at a time."""
+    from tqdm.auto import tqdm
+
     height = reflectance.shape[0]
-    for y0 in range(0, height, block_rows):
+    for y0 in tqdm(range(0, height, block_rows), desc="PCA rows", unit="block", disable=not progress):
         y1 = min(y0 + block_rows, height)
         cube = np.asarray(reflectance[y0:y1])
         yield cube[np.asarray(valid[y0:y1], bool)]
