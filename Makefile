@@ -1,5 +1,6 @@
 # make run   set up .venv (when missing), build (or reuse) the default instance from the synthetic
-#            Cuprite-like scene, and run the paper's two experiments into results/
+#            Cuprite-like scene, run the paper's two experiments and its initial trials into
+#            results/, and write results/REPORT.md
 # make test  set up .venv (when missing) and run the test suite
 #
 # A Python >= 3.12 is needed (ArviZ 1.x and a current jax need it). The first one
@@ -10,6 +11,7 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 RESULTS := results
 RUNS    ?= 100
+TRIAL_RUNS ?= 20
 
 FIND_PYTHON = for p in $(PYTHON) python3.12 python3.13 python3.14 python3 $$(ls -d $$HOME/.pyenv/versions/3.1[2-9]*/bin/python3 2>/dev/null | sort -V); do \
 	  if command -v $$p >/dev/null 2>&1 && $$p -c 'import sys; sys.exit(sys.version_info < (3, 12))' >/dev/null 2>&1; then echo $$p; break; fi; \
@@ -26,10 +28,12 @@ $(BIN)/.installed: pyproject.toml
 
 run: $(BIN)/.installed
 	$(BIN)/aif-cmab instance plot cuprite --out $(RESULTS)/instance
-	$(BIN)/aif-cmab run --scenario stationary --runs $(RUNS) --steps 100 --out $(RESULTS)/stationary.nc
+	$(BIN)/aif-cmab run --scenario stationary --runs $(RUNS) --out $(RESULTS)/stationary.nc
 	$(BIN)/aif-cmab plot $(RESULTS)/stationary.nc --out $(RESULTS)/stationary.png
-	$(BIN)/aif-cmab run --scenario dynamic --runs $(RUNS) --steps 150 --out $(RESULTS)/dynamic.nc
+	$(BIN)/aif-cmab run --scenario dynamic --runs $(RUNS) --out $(RESULTS)/dynamic.nc
 	$(BIN)/aif-cmab plot $(RESULTS)/dynamic.nc --out $(RESULTS)/dynamic.png
+	$(BIN)/aif-cmab trials --runs $(TRIAL_RUNS) --out $(RESULTS)/trials.nc
+	$(BIN)/aif-cmab report $(RESULTS)
 
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest

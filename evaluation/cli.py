@@ -45,19 +45,23 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run every policy on the same pixel draws (common random numbers) and write one "
         "netCDF file with dims policy, run, step, arm, outcome.",
     )
-    run.add_argument("--scenario", default="stationary", help=f"preference schedule: {', '.join(SCENARIOS)} (default: stationary)")
-    run.add_argument("--runs", type=int, default=100, help="Monte Carlo runs (default: 100)")
+    run.add_argument(
+        "--scenario", default="stationary",
+        help=f"a scenario name ({', '.join(SCENARIOS)}, or one in $AIF_CMAB_SCENARIOS) or a .toml file; it sets "
+        "the preference schedule, runs, steps, policies and their hyperparameters, back-end and prior (default: stationary)",
+    )
+    run.add_argument("--runs", type=int, default=None, help="Monte Carlo runs (default: the scenario's, 100)")
     run.add_argument("--steps", type=int, default=None, help="decision steps (default: the scenario's, 100 stationary, 150 dynamic)")
-    run.add_argument("--policies", default="aif,ts,ucb,egreedy,softmax,oracle", help=POLICY_HELP)
-    run.add_argument("--mode", default="label", help="outcome of a chosen site: label (the drawn pixel's label, the paper's) or model (a draw from softmax(Theta*))")
-    run.add_argument("--backend", default="laplace", help="inference back-end (default: laplace, the online logit-space Laplace)")
+    run.add_argument("--policies", default=None, help=POLICY_HELP + " (default: the scenario's six)")
+    run.add_argument("--mode", default=None, help="outcome of a chosen site: label (the drawn pixel's label, the paper's) or model (a draw from softmax(Theta*)); default: the scenario's")
+    run.add_argument("--backend", default=None, help="inference back-end (default: the scenario's, laplace: the online logit-space Laplace)")
     run.add_argument(
         "--instance", default="cuprite",
         help="bandit instance: cuprite (default; the synthetic Cuprite-like scene through the pipeline, built once "
         "and cached in $AIF_CMAB_CACHE or ~/.cache/aif-cmab), gaussian (seeded Gaussian context pools, no scene; "
         "quick), or an instance file written by 'aif-cmab instance build'",
     )
-    run.add_argument("--seed", type=int, default=0, help="PRNG seed of the experiment (default: 0)")
+    run.add_argument("--seed", type=int, default=None, help="PRNG seed of the experiment (default: the scenario's, 0)")
     run.add_argument("--out", default="results/results.nc", help="netCDF file to write (default: results/results.nc)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -65,6 +69,28 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("results", help="a netCDF file written by 'aif-cmab run'")
     plot.add_argument("--out", default=None, help="PNG to write (default: the results path with .png)")
     plot.add_argument("--realized", action="store_true", help="plot the realised regret instead of the pseudo-regret")
+
+    trials = sub.add_parser(
+        "trials", help="the paper's initial trials: a hyperparameter grid and the regret of each setting",
+        description="Runs every setting of the grid (default: the packaged initial_trials.toml: epsilon, tau, c, "
+        "gamma at three values each) on each scenario, all settings on the same pixel draws, and writes the final "
+        "regret per (scenario, setting, run) to netCDF.",
+    )
+    trials.add_argument("--grid", default=None, help="a trials TOML file (default: the packaged initial_trials.toml)")
+    trials.add_argument("--runs", type=int, default=None, help="runs per setting (default: the file's, 20)")
+    trials.add_argument("--instance", default="cuprite", help="as for 'run' (default: cuprite)")
+    trials.add_argument("--out", default="results/trials.nc", help="netCDF to write (default: results/trials.nc)")
+    trials.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    report = sub.add_parser(
+        "report", help="write REPORT.md: the paper's figures, the regret table and the paper's claims beside ours",
+        description="Reads stationary.nc and dynamic.nc (and trials.nc when present) from RESULTS, writes the figures "
+        "to RESULTS/figures/ and the report to RESULTS/REPORT.md.",
+    )
+    report.add_argument("results", nargs="?", default="results", help="folder with the results files (default: results)")
+    report.add_argument("--instance", default="cuprite", help="instance file to summarise, cuprite for the default, none to skip")
+    report.add_argument("--instance-figures", default=None, help="folder with the instance figures to include (default: RESULTS/instance)")
+    report.add_argument("--out", default=None, help="report path (default: RESULTS/REPORT.md)")
 
     scene = sub.add_parser("scene", help="make, load or plot a hyperspectral scene (netCDF)")
     scene_sub = scene.add_subparsers(dest="scene_command", metavar="SCENE_COMMAND", required=True)
@@ -128,9 +154,9 @@ def _run(args) -> int:
     from evaluation.experiment import run_scenario
     from evaluation.results import final_regret_table, write_netcdf
 
-    if args.mode not in MODES:
+    if args.mode is not None and args.mode not in MODES:
         raise ValueError(f"unknown mode {args.mode!r}; choose one of {', '.join(MODES)}")
-    if args.runs <= 0:
+    if args.runs is not None and args.runs <= 0:
         raise ValueError(f"--runs must be positive, got {args.runs}")
     if args.steps is not None and args.steps <= 0:
         raise ValueError(f"--steps must be positive, got {args.steps}")
@@ -139,13 +165,14 @@ def _run(args) -> int:
     from inference.backend import get_backend
 
     # Check every name before the (possibly slow) instance is built.
-    get_backend(args.backend)
-    get_scenario(args.scenario)
-    parse_policies(args.policies)
+    scenario = get_scenario(args.scenario)
+    get_backend(args.backend or scenario.backend)
+    if args.policies is not None:
+        parse_policies(args.policies)
     t0 = time.perf_counter()
     instance = _instance(args.instance)
     ds = run_scenario(
-        args.scenario,
+        scenario,
         policies=args.policies,
         n_runs=args.runs,
         n_steps=args.steps,
@@ -158,7 +185,7 @@ def _run(args) -> int:
     path = write_netcdf(ds, args.out)
     table = final_regret_table(ds)
     print(f"wrote {path} ({time.perf_counter() - t0:.1f} s)")
-    print(f"final cumulative pseudo-regret over {ds.sizes['run']} runs, {ds.sizes['step']} steps ({args.scenario}):")
+    print(f"final cumulative pseudo-regret over {ds.sizes['run']} runs, {ds.sizes['step']} steps ({scenario.name}):")
     for name in table["policy"].values:
         row = table.sel(policy=name)
         print(f"  {name:>8}: {float(row['mean']):7.2f} ± {float(row['sd']):5.2f}  (median {float(row['median']):.2f})")
@@ -188,6 +215,45 @@ def _plot(args) -> int:
     variable = "realized_regret" if args.realized else "cumulative_regret"
     plot_cumulative_regret(ds, out, variable=variable, title=f"{scenario} preference: {ds.sizes['run']} runs, mean ± 1 sd")
     print(f"wrote {out}")
+    return 0
+
+
+def _trials(args) -> int:
+    from bandits.netcdf import write_netcdf
+    from evaluation.trials import load_trials, run_trials
+
+    trials = load_trials(args.grid)
+    if args.runs is not None and args.runs < 2:
+        raise ValueError(f"--runs must be at least 2, got {args.runs}")
+    t0 = time.perf_counter()
+    ds = run_trials(trials, instance=_instance(args.instance), n_runs=args.runs, progress=not args.quiet)
+    path = write_netcdf(ds, args.out)
+    print(f"wrote {path} ({time.perf_counter() - t0:.1f} s)")
+    for scen in ds["scenario"].values:
+        print(f"{scen}: mean final regret over {ds.sizes['run']} runs")
+        for setting in ds["setting"].values:
+            cell = ds.sel(scenario=scen, setting=setting)
+            print(f"  {setting:>22}: {float(cell['mean']):6.2f} ± {float(cell['se']):4.2f}")
+    return 0
+
+
+def _report(args) -> int:
+    from pathlib import Path
+
+    from bandits.scene import open_instance_dataset
+    from evaluation.report import write_report
+
+    instance_ds = None
+    if args.instance == "cuprite":
+        from bandits.scene.default import default_instance, default_instance_path
+
+        default_instance(progress=True)
+        instance_ds = open_instance_dataset(default_instance_path())
+    elif args.instance != "none":
+        instance_ds = open_instance_dataset(args.instance)
+    figures = args.instance_figures or str(Path(args.results) / "instance")
+    path = write_report(args.results, args.out, instance_ds=instance_ds, instance_figures=figures)
+    print(f"wrote {path}")
     return 0
 
 
@@ -272,7 +338,8 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     try:
-        return {"run": _run, "plot": _plot, "scene": _scene, "instance": _instance_command}[args.command](args)
+        return {"run": _run, "plot": _plot, "scene": _scene, "instance": _instance_command,
+                "trials": _trials, "report": _report}[args.command](args)
     except (ValueError, OSError) as err:
         print(f"aif-cmab {args.command}: error: {err}", file=sys.stderr)
         return 2

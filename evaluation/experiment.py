@@ -1,49 +1,59 @@
 """One call from a scenario to a results Dataset: the path the CLI and notebooks take."""
 
 from bandits.instance import BanditInstance
-from bandits.policies import make_policy, parse_policies
+from bandits.policies import parse_policies
 from evaluation.results import to_dataset
 from evaluation.runner import ExperimentConfig, run_experiment
-from evaluation.scenarios import get_scenario
-
-DEFAULT_POLICIES = "aif,ts,ucb,egreedy,softmax,oracle"
+from evaluation.scenarios import Scenario, get_scenario
 
 
 def run_scenario(
-    scenario: str = "stationary",
+    scenario: str | Scenario = "stationary",
     *,
-    policies: str | dict = DEFAULT_POLICIES,
-    n_runs: int = 100,
+    policies: str | dict | None = None,
+    n_runs: int | None = None,
     n_steps: int | None = None,
-    mode: str = "label",
-    seed: int = 0,
-    backend: str = "laplace",
+    mode: str | None = None,
+    seed: int | None = None,
+    backend: str | None = None,
     instance: BanditInstance | None = None,
     progress: bool = True,
 ):
-    """Run a named scenario and return its results Dataset.
+    """Run a scenario and return its results Dataset.
+
+    Every argument left ``None`` takes the scenario file's value.
 
     Parameters
     ----------
-    scenario : {"stationary", "dynamic"}
-    policies : str or dict
-        Comma-separated CLI names (paper hyperparameters) or ``name -> policy``.
-    n_runs, n_steps : int
-        Monte Carlo runs; steps (the scenario's horizon when ``None``).
-    mode : {"label", "model"}
-    seed : int
-    backend : str
+    scenario : str or Scenario
+        A name (``"stationary"``, ``"dynamic"``, or one in ``$AIF_CMAB_SCENARIOS``),
+        a path to a TOML file, or a :class:`~evaluation.scenarios.Scenario`.
+    policies : str or dict, optional
+        Comma-separated CLI names (with the scenario's hyperparameters) or
+        ``name -> policy``. Default: the scenario's policies.
+    n_runs, n_steps : int, optional
+    mode : {"label", "model"}, optional
+    seed : int, optional
+    backend : str, optional
     instance : BanditInstance, optional
         Defaults to :func:`bandits.scene.default_instance`, the synthetic
         Cuprite-like scene through the pipeline (built once, then cached).
     """
-    spec = get_scenario(scenario)
-    if isinstance(policies, str):
-        policies = {name: make_policy(name) for name in parse_policies(policies)}
+    spec = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
+    if policies is None:
+        policies = spec.make_policies()
+    elif isinstance(policies, str):
+        policies = spec.make_policies(parse_policies(policies))
     if not policies:
         raise ValueError("no policy given")
     config = ExperimentConfig(
-        n_runs=n_runs, n_steps=spec.n_steps if n_steps is None else n_steps, mode=mode, seed=seed, backend=backend
+        n_runs=spec.n_runs if n_runs is None else n_runs,
+        n_steps=spec.n_steps if n_steps is None else n_steps,
+        mode=spec.mode if mode is None else mode,
+        seed=spec.seed if seed is None else seed,
+        backend=spec.backend if backend is None else backend,
+        prior_mean=spec.prior_mean,
+        prior_var=spec.prior_var,
     )
     if instance is None:
         from bandits.scene import default_instance
@@ -58,5 +68,5 @@ def run_scenario(
         preferences,
         targets,
         config,
-        extra_attrs={"scenario": scenario, "policy_params": {n: repr(p) for n, p in policies.items()}},
+        extra_attrs={"scenario": spec.name, "policy_params": {n: repr(p) for n, p in policies.items()}},
     )

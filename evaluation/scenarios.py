@@ -1,29 +1,68 @@
-"""The paper's two experiments as named scenarios.
+"""Scenarios as data: one small TOML file each, loaded by name.
 
-- ``stationary``: pyrophyllite preferred with p = 0.8 at every step, T = 100.
+The packaged files (``evaluation/scenario_files/``) are the paper's two
+experiments:
+
+- ``stationary``: pyrophyllite preferred with p = 0.8 at every step, T = 100;
 - ``dynamic``: pyrophyllite, kaolinite, mica, smectite, pyrophyllite, ...
-  switching every 20 steps, T = 150.
+  switching every 20 steps, T = 150;
 
-Target names are mapped onto the instance's labels by name.
+both with 100 runs, the six policies at the paper's hyperparameters, the
+Laplace back-end and the prior N(0.5, 5 I). A user adds a scenario by writing
+a file like them and passing its path (``--scenario my.toml``) or putting it
+in a folder listed in ``$AIF_CMAB_SCENARIOS`` (``:``-separated), where it is
+found by name. Target names are mapped onto the instance's labels by name.
 """
 
-from dataclasses import dataclass
+import os
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
 
 import numpy as np
 
 from bandits.instance import BanditInstance
+from bandits.policies import POLICIES, make_policy
 from bandits.preferences import ScheduledPreference
 
+_TOP_KEYS = {"name", "description", "n_steps", "n_runs", "mode", "backend", "seed", "prior", "preference", "policies"}
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, eq=False)
 class Scenario:
-    """A preference schedule over label names and a default horizon."""
+    """A preference schedule over label names, the experiment's sizes and its policies.
+
+    Attributes
+    ----------
+    name, description : str
+    n_steps, n_runs : int
+    targets : tuple of str
+        Preferred labels, in schedule order; the schedule cycles.
+    period : int
+        Steps per target.
+    p_target : float
+        Preference mass on the target; the rest is shared evenly.
+    mode, backend : str
+    seed : int
+    prior_mean, prior_var : float
+    policies : dict
+        CLI policy name -> hyperparameters.
+    """
 
     name: str
     n_steps: int
     targets: tuple
     period: int
     p_target: float = 0.8
+    description: str = ""
+    n_runs: int = 100
+    mode: str = "label"
+    backend: str = "laplace"
+    seed: int = 0
+    prior_mean: float = 0.5
+    prior_var: float = 5.0
+    policies: dict = field(default_factory=lambda: {name: {} for name in POLICIES})
 
     def schedule(self, instance: BanditInstance, n_steps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(T, F)`` preferences and ``(T,)`` targets on ``instance``'s labels."""
@@ -31,21 +70,106 @@ class Scenario:
         pref = ScheduledPreference(indices, instance.n_outcomes, period=self.period, p_target=self.p_target)
         return pref.table(self.n_steps if n_steps is None else n_steps)
 
+    def make_policies(self, names=None) -> dict:
+        """``name -> policy`` with this scenario's hyperparameters (all its policies when ``names`` is None)."""
+        names = list(self.policies) if names is None else names
+        return {name: make_policy(name, **self.policies.get(name, {})) for name in names}
 
-SCENARIOS = {
-    "stationary": Scenario("stationary", 100, ("pyrophyllite",), period=100),
-    "dynamic": Scenario("dynamic", 150, ("pyrophyllite", "kaolinite", "mica", "smectite"), period=20),
-}
+
+def _scenario_dirs() -> list[Path]:
+    extra = [Path(p) for p in os.environ.get("AIF_CMAB_SCENARIOS", "").split(os.pathsep) if p]
+    return extra + [Path(str(resources.files("evaluation") / "scenario_files"))]
 
 
-def get_scenario(name: str) -> Scenario:
-    """The scenario called ``name``.
+def load_scenario(path) -> Scenario:
+    """Read and check a scenario TOML file.
+
+    Raises
+    ------
+    ValueError
+        For a missing file, a TOML error, an unknown key, a bad value or an
+        unknown policy or hyperparameter; the message names the file.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"no such scenario file: {path}")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{path}: {err}") from None
+    unknown = set(raw) - _TOP_KEYS
+    if unknown:
+        raise ValueError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(_TOP_KEYS))}")
+    pref = raw.get("preference", {})
+    prior = raw.get("prior", {})
+    targets = pref.get("targets")
+    if not targets or not all(isinstance(t, str) for t in targets):
+        raise ValueError(f"{path}: preference.targets must be a non-empty list of label names")
+    policies = raw.get("policies", {name: {} for name in POLICIES})
+    try:
+        scenario = Scenario(
+            name=str(raw.get("name", path.stem)),
+            description=str(raw.get("description", "")),
+            n_steps=int(raw["n_steps"]),
+            n_runs=int(raw.get("n_runs", 100)),
+            targets=tuple(targets),
+            period=int(pref.get("period", raw["n_steps"])),
+            p_target=float(pref.get("p_target", 0.8)),
+            mode=str(raw.get("mode", "label")),
+            backend=str(raw.get("backend", "laplace")),
+            seed=int(raw.get("seed", 0)),
+            prior_mean=float(prior.get("mean", 0.5)),
+            prior_var=float(prior.get("var", 5.0)),
+            policies={str(k): dict(v) for k, v in policies.items()},
+        )
+    except KeyError as err:
+        raise ValueError(f"{path}: missing key {err.args[0]}") from None
+    if scenario.n_steps < 1 or scenario.n_runs < 1 or scenario.period < 1:
+        raise ValueError(f"{path}: n_steps, n_runs and preference.period must be positive")
+    if not 0.0 < scenario.p_target < 1.0:
+        raise ValueError(f"{path}: preference.p_target must lie in (0, 1), got {scenario.p_target}")
+    if scenario.prior_var <= 0:
+        raise ValueError(f"{path}: prior.var must be positive, got {scenario.prior_var}")
+    if not scenario.policies:
+        raise ValueError(f"{path}: no policy given")
+    for name, params in scenario.policies.items():
+        try:
+            make_policy(name, **params)
+        except TypeError as err:
+            raise ValueError(f"{path}: policy {name}: {err}") from None
+        except ValueError as err:
+            raise ValueError(f"{path}: {err}") from None
+    return scenario
+
+
+def available_scenarios() -> dict:
+    """``name -> file`` of every scenario found (``$AIF_CMAB_SCENARIOS`` first, then the packaged ones)."""
+    found = {}
+    for folder in reversed(_scenario_dirs()):
+        for path in sorted(folder.glob("*.toml")) if folder.is_dir() else []:
+            if path.stem != "initial_trials":
+                found[path.stem] = path
+    return found
+
+
+def get_scenario(name) -> Scenario:
+    """The scenario called ``name``, or read from ``name`` when it is a path to a TOML file.
 
     Raises
     ------
     ValueError
         For an unknown name; the message lists the known ones.
     """
-    if name not in SCENARIOS:
-        raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}")
-    return SCENARIOS[name]
+    name = str(name)
+    if name.endswith(".toml") or os.sep in name:
+        return load_scenario(name)
+    known = available_scenarios()
+    if name not in known:
+        raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(known)} or give a .toml file")
+    return load_scenario(known[name])
+
+
+#: The packaged scenarios, by name.
+SCENARIOS = {
+    path.stem: load_scenario(path) for path in sorted(_scenario_dirs()[-1].glob("*.toml")) if path.stem != "initial_trials"
+}

@@ -1,0 +1,71 @@
+"""The report: verdict rules on hand-made results, and the whole report on a small real experiment."""
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from bandits import synthetic_instance
+from evaluation import run_scenario, write_netcdf
+from evaluation.report import claims, random_choice_regret, write_report
+
+POLICIES = ["aif", "ts", "ucb", "egreedy", "softmax", "oracle"]
+
+
+def _fake(final_means, n_runs=40, n_steps=10, seed=0, noise=0.5, targets=("pyrophyllite",), finals=None):
+    """Results whose final regret per policy has the given means; regret spread evenly over steps."""
+    rng = np.random.default_rng(seed)
+    if finals is None:
+        finals = np.array([m + noise * rng.standard_normal(n_runs) if m else np.zeros(n_runs) for m in final_means])
+    regret = np.repeat(finals[:, :, None] / n_steps, n_steps, axis=2)
+    psi = np.tile(np.linspace(0.1, 0.3, 3), (n_runs, n_steps, 1))
+    names = [targets[(t // 5) % len(targets)] for t in range(n_steps)]
+    return xr.Dataset(
+        {
+            "regret": (("policy", "run", "step"), regret),
+            "cumulative_regret": (("policy", "run", "step"), regret.cumsum(-1)),
+            "psi": (("run", "step", "arm"), psi),
+            "target_name": ("step", names),
+        },
+        coords={"policy": POLICIES, "step": np.arange(n_steps), "arm": ["s0", "s1", "s2"]},
+    )
+
+
+def test_random_choice_regret_by_hand():
+    ds = _fake([1, 1, 1, 1, 1, 0], n_steps=10)
+    # psi (0.1, 0.2, 0.3): max - mean = 0.1 per step, 10 steps
+    assert random_choice_regret(ds)[0] == pytest.approx(1.0)
+
+
+def test_verdicts_follow_the_stated_rules():
+    stationary_yes = _fake([5.0, 9.0, 9.5, 8.0, 6.0, 0])
+    stationary_no = _fake([9.0, 5.0, 9.5, 8.0, 6.0, 0])
+    dynamic_yes = _fake([5.0, 9.0, 9.5, 8.0, 6.0, 0], targets=("kaolinite", "mica"))
+    # AIF ahead of softmax by 0.1 on average, paired differences alternating +2.0 / -1.8: se 0.3.
+    close = np.stack([np.tile([5.0, 7.0], 20), np.full(40, 9.0), np.full(40, 9.5), np.full(40, 8.0), np.tile([7.0, 5.2], 20), np.zeros(40)])
+    dynamic_close = _fake(None, finals=close, targets=("kaolinite", "mica"))
+    dynamic_no = _fake([7.0, 9.0, 9.5, 8.0, 6.0, 0], targets=("kaolinite", "mica"))
+    assert claims(stationary_yes, dynamic_yes)[0]["verdict"] == "holds"
+    assert claims(stationary_yes, dynamic_yes)[1]["verdict"] == "holds"
+    first = claims(stationary_no, dynamic_close)
+    assert first[0]["verdict"] == "does not hold" and "ts and softmax" in first[0]["why"]
+    assert first[1]["verdict"] == "holds, but within two standard errors"
+    assert "softmax - AIF = +0.10" in first[1]["measured"]
+    assert claims(stationary_no, dynamic_no)[1]["verdict"] == "does not hold"
+    # Regret spread evenly over the steps: the late rate equals the early rate, every learning run is "stuck".
+    assert claims(stationary_yes, dynamic_yes)[2]["verdict"] == "does not hold"
+    assert "aif 100%" in claims(stationary_yes, dynamic_yes)[2]["measured"]
+
+
+def test_report_on_a_small_experiment(tmp_path):
+    instance = synthetic_instance(0, n_arms=4, n_features=3, n_pixels=50)
+    for name, steps in (("stationary", 10), ("dynamic", 25)):
+        ds = run_scenario(name, n_runs=3, n_steps=steps, instance=instance, progress=False)
+        write_netcdf(ds, tmp_path / f"{name}.nc")
+    path = write_report(tmp_path)
+    text = path.read_text()
+    assert "| stationary | aif |" in text and "| dynamic | oracle | 0.00 | 0.00 | 0.00 |" in text
+    for claim in ("stationary preference", "dynamic preference", "35 %"):
+        assert claim in text
+    for png in ("stationary_regret", "stationary_split", "stationary_choices", "dynamic_choices", "preference_schedules", "stuck_share"):
+        assert (tmp_path / "figures" / f"{png}.png").read_bytes()[:4] == b"\x89PNG"
+        assert f"(figures/{png}.png)" in text

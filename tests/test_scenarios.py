@@ -1,0 +1,65 @@
+"""Scenarios as TOML files: the paper's values, user files by path or folder, clear errors."""
+
+import pytest
+
+from evaluation.scenarios import SCENARIOS, get_scenario, load_scenario
+
+STATIONARY = """
+name = "mine"
+n_steps = 12
+n_runs = 3
+[preference]
+targets = ["kaolinite", "mica"]
+period = 4
+p_target = 0.6
+[policies.aif]
+gamma = 10.0
+[policies.oracle]
+"""
+
+
+def test_packaged_scenarios_are_the_papers():
+    s, d = SCENARIOS["stationary"], SCENARIOS["dynamic"]
+    assert (s.n_steps, s.n_runs, s.targets, s.p_target) == (100, 100, ("pyrophyllite",), 0.8)
+    assert (d.n_steps, d.period, d.targets) == (150, 20, ("pyrophyllite", "kaolinite", "mica", "smectite"))
+    for spec in (s, d):
+        assert (spec.backend, spec.mode, spec.prior_mean, spec.prior_var) == ("laplace", "label", 0.5, 5.0)
+        policies = spec.make_policies()
+        assert list(policies) == ["aif", "ts", "ucb", "egreedy", "softmax", "oracle"]
+        assert (policies["aif"].gamma, policies["ucb"].c, policies["egreedy"].epsilon, policies["softmax"].tau) == (30.0, 0.8, 0.3, 0.1)
+
+
+def test_a_user_scenario_by_path_and_by_folder(tmp_path, monkeypatch):
+    path = tmp_path / "mine.toml"
+    path.write_text(STATIONARY)
+    spec = get_scenario(str(path))
+    assert spec.name == "mine" and spec.period == 4 and list(spec.policies) == ["aif", "oracle"]
+    assert spec.make_policies()["aif"].gamma == 10.0
+    monkeypatch.setenv("AIF_CMAB_SCENARIOS", str(tmp_path))
+    assert get_scenario("mine").targets == ("kaolinite", "mica")
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda t: "horizon = 3\n" + t, "unknown key\\(s\\) horizon"),
+        (lambda t: t.replace("p_target = 0.6", "p_target = 1.5"), "p_target must lie in"),
+        (lambda t: t.replace("[policies.oracle]", "[policies.greedy]"), "unknown policy 'greedy'"),
+        (lambda t: t.replace("gamma = 10.0", "beta = 10.0"), "policy aif: .*beta"),
+        (lambda t: t.replace("n_steps = 12", ""), "missing key n_steps"),
+        (lambda t: t.replace('targets = ["kaolinite", "mica"]', "targets = []"), "preference.targets"),
+        (lambda t: t + "\n[broken\n", "mine.toml: "),
+    ],
+)
+def test_bad_scenario_files_are_refused(tmp_path, edit, message):
+    path = tmp_path / "mine.toml"
+    path.write_text(edit(STATIONARY))
+    with pytest.raises(ValueError, match=message):
+        load_scenario(path)
+
+
+def test_unknown_scenario_lists_the_known_ones():
+    with pytest.raises(ValueError, match="unknown scenario 'chaotic'; choose one of .*stationary"):
+        get_scenario("chaotic")
+    with pytest.raises(ValueError, match="no such scenario file"):
+        get_scenario("missing.toml")
