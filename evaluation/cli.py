@@ -82,6 +82,24 @@ def build_parser() -> argparse.ArgumentParser:
     trials.add_argument("--out", default="results/trials.nc", help="netCDF to write (default: results/trials.nc)")
     trials.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    sweep = sub.add_parser(
+        "sweep", help="run a grid of experiments as tasks, in-process or on Dask; resumable",
+        description="Each cell (one policy, one scenario, one set of settings) writes its own netCDF file "
+        "atomically, named by a hash of its configuration; finished cells are skipped when the sweep runs again, "
+        "failed ones are retried, then recorded as failed-<hash>.json. Example spec: "
+        "evaluation/sweep_specs/initial_trials.toml.",
+    )
+    sweep.add_argument("spec", help="sweep spec (TOML): [base] settings and [[grid]] blocks of lists")
+    sweep.add_argument("--out", required=True, help="folder for the cell files")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, help="start a Dask LocalCluster of N worker processes")
+    where.add_argument("--scheduler", default=None, help="address of a running Dask scheduler, e.g. tcp://host:8786")
+    sweep.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the scheduler (default: 10)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    comb = sub.add_parser("combine", help="combine a sweep folder into one netCDF (a group per grid block)")
+    comb.add_argument("folder", help="a folder written by 'aif-cmab sweep'")
+    comb.add_argument("--out", default=None, help="netCDF to write (default: FOLDER/combined.nc)")
+
     report = sub.add_parser(
         "report", help="write REPORT.md: the paper's figures, the regret table and the paper's claims beside ours",
         description="Reads stationary.nc and dynamic.nc (and trials.nc when present) from RESULTS, writes the figures "
@@ -237,6 +255,33 @@ def _trials(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from evaluation.sweep import load_spec, run_sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be positive, got {args.workers}")
+    spec = load_spec(args.spec)
+    summary = run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
+                        timeout=args.timeout)
+    print(f"sweep {spec['name']}: {len(summary['done'])} cells run, {len(summary['skipped'])} already complete, "
+          f"{len(summary['failed'])} failed ({summary['seconds']:.1f} s) in {args.out}")
+    return 1 if summary["failed"] else 0
+
+
+def _combine(args) -> int:
+    from pathlib import Path
+
+    from evaluation.sweep import combine
+
+    tree = combine(args.folder)
+    out = Path(args.out) if args.out else Path(args.folder) / "combined.nc"
+    tree.to_netcdf(out, engine="netcdf4")
+    for node in tree.children.values():
+        print(f"{node.name}: " + ", ".join(f"{d} {n}" for d, n in node.dataset.sizes.items()))
+    print(f"wrote {out}")
+    return 0
+
+
 def _report(args) -> int:
     from pathlib import Path
 
@@ -339,7 +384,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return {"run": _run, "plot": _plot, "scene": _scene, "instance": _instance_command,
-                "trials": _trials, "report": _report}[args.command](args)
+                "trials": _trials, "report": _report, "sweep": _sweep, "combine": _combine}[args.command](args)
     except (ValueError, OSError) as err:
         print(f"aif-cmab {args.command}: error: {err}", file=sys.stderr)
         return 2

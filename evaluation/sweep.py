@@ -1,0 +1,303 @@
+"""Sweeps: grids of experiments as tasks, in-process or on Dask, resumable and losing nothing.
+
+Spec (TOML)
+    ``name`` (str), ``retries`` (int, default 2), ``[base]`` (settings shared by
+    every cell) and one or more ``[[grid]]`` blocks, each a table of lists
+    whose Cartesian product is a set of cells; the sweep is the union of the
+    blocks. Parameters: ``scenario``, ``policy``, ``backend``, ``mode``,
+    ``seed``, ``n_runs``, ``n_steps``, ``instance`` (``cuprite``, ``gaussian`` or
+    an instance file) and the hyperparameters of the policy (``epsilon``,
+    ``tau``, ``c``, ``gamma``, ...).
+
+Cells
+    Each cell is one task: one policy on one scenario with one set of
+    settings. It writes ``cell-<hash>.nc`` atomically (temporary name, then
+    rename), the hash being SHA-256 of the cell's canonical JSON
+    configuration. A cell whose file opens and carries its own configuration
+    is complete and skipped, so re-running a sweep resumes it; an unreadable
+    or foreign file is recomputed. A cell that raises is retried ``retries``
+    times, then recorded as ``failed-<hash>.json`` with its error, and the
+    others go on. The folder's ``sweep.json`` names the sweep; a folder of
+    another sweep is refused.
+
+Execution
+    In-process by default; ``workers=N`` starts a ``dask.distributed.LocalCluster``
+    of N single-threaded worker processes; ``scheduler=ADDRESS`` uses an existing
+    cluster. Dask reruns the tasks of a worker that dies; every cell's result
+    is on disk the moment it finishes.
+"""
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import os
+import tempfile
+import time
+import tomllib
+import traceback
+from pathlib import Path
+
+import xarray as xr
+
+from bandits.policies import POLICIES
+
+RUN_PARAMETERS = ("scenario", "policy", "backend", "mode", "seed", "n_runs", "n_steps", "instance")
+CELL_ATTR = "sweep_cell"
+
+
+def _policy_parameters() -> dict:
+    return {name: {f.name for f in dataclasses.fields(cls)} for name, cls in POLICIES.items()}
+
+
+def load_spec(path) -> dict:
+    """Read and check a sweep spec; returns ``{"name", "retries", "base", "grid": [blocks]}``.
+
+    Raises
+    ------
+    ValueError
+        For a missing file, an empty grid, an empty value list, an unknown
+        parameter, or a hyperparameter that the cell's policy does not have.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"no such sweep spec: {path}")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{path}: {err}") from None
+    unknown = set(raw) - {"name", "retries", "base", "grid", "description"}
+    if unknown:
+        raise ValueError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}")
+    blocks = raw.get("grid") or []
+    if isinstance(blocks, dict):
+        blocks = [blocks]
+    if not blocks or not any(blocks):
+        raise ValueError(f"{path}: the grid is empty; add a [[grid]] block of lists")
+    spec = {"name": str(raw.get("name", path.stem)), "retries": int(raw.get("retries", 2)),
+            "base": dict(raw.get("base", {})), "grid": [dict(b) for b in blocks]}
+    for cell in expand(spec):
+        check_cell(cell, where=str(path))
+    return spec
+
+
+def expand(spec: dict) -> list[dict]:
+    """Every cell of the spec (base settings overridden by each block's values), in a fixed order."""
+    cells = []
+    for b, block in enumerate(spec["grid"]):
+        for key, values in block.items():
+            if not isinstance(values, list) or not values:
+                raise ValueError(f"grid block {b + 1}: {key} must be a non-empty list")
+        keys = list(block)
+        for values in itertools.product(*(block[k] for k in keys)):
+            cell = dict(spec["base"])
+            cell.update(zip(keys, values))
+            cell["_block"] = b
+            cell["_swept"] = keys
+            cells.append(cell)
+    return cells
+
+
+def check_cell(cell: dict, where: str = "sweep") -> None:
+    """Refuse unknown parameters and hyperparameters foreign to the cell's policy."""
+    if "policy" not in cell:
+        raise ValueError(f"{where}: every cell needs a policy (in [base] or a grid block)")
+    policy = cell["policy"]
+    hyper = _policy_parameters()
+    if policy not in hyper:
+        raise ValueError(f"{where}: unknown policy {policy!r}; choose from {', '.join(POLICIES)}")
+    for key in cell:
+        if key.startswith("_") or key in RUN_PARAMETERS:
+            continue
+        if key not in set().union(*hyper.values()):
+            raise ValueError(f"{where}: unknown parameter {key!r}; known: {', '.join(RUN_PARAMETERS)} and policy hyperparameters")
+        if key not in hyper[policy]:
+            raise ValueError(f"{where}: policy {policy} has no hyperparameter {key!r} ({', '.join(sorted(hyper[policy]))})")
+
+
+def cell_config(cell: dict) -> dict:
+    """The cell's configuration without bookkeeping keys."""
+    return {k: v for k, v in cell.items() if not k.startswith("_")}
+
+
+def cell_hash(cell: dict) -> str:
+    """16 hex digits of SHA-256 over the canonical JSON of the configuration."""
+    return hashlib.sha256(json.dumps(cell_config(cell), sort_keys=True).encode()).hexdigest()[:16]
+
+
+def cell_path(out_dir, cell: dict) -> Path:
+    return Path(out_dir) / f"cell-{cell_hash(cell)}.nc"
+
+
+def is_complete(path: Path, cell: dict) -> bool:
+    """The file opens as netCDF and carries this cell's configuration."""
+    if not path.exists():
+        return False
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            return json.loads(ds.attrs.get(CELL_ATTR, "null")) == cell_config(cell)
+    except Exception:  # a truncated or foreign file is recomputed
+        return False
+
+
+def _instance(spec: str):
+    from bandits.instance import synthetic_instance
+    from bandits.scene import default_instance, open_instance
+
+    if spec == "cuprite":
+        return default_instance()
+    if spec == "gaussian":
+        return synthetic_instance(0)
+    return open_instance(spec)
+
+
+def run_cell(cell: dict, out_dir: str) -> str:
+    """Run one cell and write its file atomically; returns the path. Top level, so Dask can ship it."""
+    from bandits.policies import make_policy
+    from evaluation.experiment import run_scenario
+
+    config = cell_config(cell)
+    hyper = {k: v for k, v in config.items() if k not in RUN_PARAMETERS}
+    policy = config["policy"]
+    ds = run_scenario(
+        config.get("scenario", "stationary"),
+        policies={policy: make_policy(policy, **hyper)},
+        n_runs=config.get("n_runs"),
+        n_steps=config.get("n_steps"),
+        mode=config.get("mode"),
+        seed=config.get("seed"),
+        backend=config.get("backend"),
+        instance=_instance(config.get("instance", "cuprite")),
+        progress=False,
+    )
+    swept = {k: config[k] for k in cell.get("_swept", []) if k != "policy"}
+    ds = ds.expand_dims({k: [v] for k, v in swept.items()})
+    ds.attrs[CELL_ATTR] = json.dumps(config, sort_keys=True)
+    ds.attrs["sweep_block"] = int(cell.get("_block", 0))
+    path = cell_path(out_dir, cell)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=out_dir)
+    os.close(fd)
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return str(path)
+
+
+def _claim_folder(out_dir: Path, spec: dict) -> None:
+    manifest = out_dir / "sweep.json"
+    ident = {"name": spec["name"], "cells": sorted(cell_hash(c) for c in expand(spec))}
+    if manifest.exists():
+        old = json.loads(manifest.read_text())
+        if old.get("cells") != ident["cells"]:
+            raise ValueError(f"{out_dir} holds files of another sweep ({old.get('name')!r}); choose an empty folder")
+    else:
+        stray = [p.name for p in out_dir.glob("cell-*.nc")]
+        if stray:
+            raise ValueError(f"{out_dir} holds cell files but no sweep.json; choose an empty folder")
+        manifest.write_text(json.dumps(ident, indent=1))
+
+
+def _record_failure(out_dir: Path, cell: dict, error: str) -> None:
+    (out_dir / f"failed-{cell_hash(cell)}.json").write_text(json.dumps({"cell": cell_config(cell), "error": error}, indent=1))
+
+
+def run_sweep(spec: dict, out_dir, *, workers: int | None = None, scheduler: str | None = None,
+              progress: bool = True, timeout: float = 10.0) -> dict:
+    """Run every incomplete cell; returns ``{"done", "skipped", "failed", "seconds"}`` (lists of hashes).
+
+    Raises
+    ------
+    ValueError
+        If the folder belongs to another sweep or the scheduler cannot be reached within ``timeout`` s.
+    """
+    from tqdm.auto import tqdm
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    _claim_folder(out_dir, spec)
+    t0 = time.perf_counter()
+    cells = expand(spec)
+    todo = [c for c in cells if not is_complete(cell_path(out_dir, c), c)]
+    summary = {"done": [], "skipped": [cell_hash(c) for c in cells if c not in todo], "failed": []}
+    for c in todo:
+        failed = out_dir / f"failed-{cell_hash(c)}.json"
+        if failed.exists():
+            failed.unlink()
+    bar = tqdm(total=len(todo), desc=f"sweep {spec['name']}", unit="cell", disable=not progress)
+    if workers is None and scheduler is None:
+        for cell in todo:
+            for attempt in range(spec["retries"] + 1):
+                try:
+                    run_cell(cell, str(out_dir))
+                    summary["done"].append(cell_hash(cell))
+                    break
+                except Exception:
+                    if attempt == spec["retries"]:
+                        _record_failure(out_dir, cell, traceback.format_exc())
+                        summary["failed"].append(cell_hash(cell))
+            bar.update()
+    else:
+        _run_on_dask(todo, out_dir, spec["retries"], workers, scheduler, timeout, bar, summary, progress)
+    bar.close()
+    summary["seconds"] = time.perf_counter() - t0
+    return summary
+
+
+def _run_on_dask(todo, out_dir, retries, workers, scheduler, timeout, bar, summary, progress):
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    try:
+        if scheduler is not None:
+            try:
+                client = Client(scheduler, timeout=f"{timeout}s")
+            except (OSError, TimeoutError) as err:
+                raise ValueError(f"cannot reach the Dask scheduler {scheduler} within {timeout:g} s: {err}") from None
+        else:
+            cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True, dashboard_address=":0")
+            client = Client(cluster)
+        if progress and client.dashboard_link:
+            print(f"Dask dashboard: {client.dashboard_link}")
+        futures = {client.submit(run_cell, cell, str(out_dir), retries=retries, pure=False, key=f"cell-{cell_hash(cell)}"): cell
+                   for cell in todo}
+        for future in as_completed(futures):
+            cell = futures[future]
+            try:
+                future.result()
+                summary["done"].append(cell_hash(cell))
+            except Exception as err:  # noqa: BLE001  (a cell's failure must not stop the sweep)
+                _record_failure(out_dir, cell, f"{type(err).__name__}: {err}")
+                summary["failed"].append(cell_hash(cell))
+            bar.update()
+        client.close()
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def combine(out_dir) -> xr.DataTree:
+    """All complete cells as a DataTree: one group per grid block, a dimension per swept parameter.
+
+    Within a block the cells form a Cartesian grid, so each group is one
+    Dataset with dims ``(<swept parameters>, run, step, arm, outcome)``.
+    Each cell file stores its swept values as length-1 dimensions, so one
+    block's files also combine with ``xarray.open_mfdataset(files, combine="by_coords")``.
+    """
+    out_dir = Path(out_dir)
+    manifest = out_dir / "sweep.json"
+    if not manifest.exists():
+        raise ValueError(f"{out_dir} is not a sweep folder (no sweep.json)")
+    groups = {}
+    for path in sorted(out_dir.glob("cell-*.nc")):
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            groups.setdefault(int(ds.attrs.get("sweep_block", 0)), []).append(ds.load())
+    if not groups:
+        raise ValueError(f"{out_dir} holds no finished cell")
+    tree = {}
+    for block, items in sorted(groups.items()):
+        combined = xr.combine_by_coords(items, combine_attrs="drop_conflicts", join="outer")
+        tree[f"block{block}"] = combined
+    return xr.DataTree.from_dict(tree)
