@@ -100,6 +100,16 @@ def build_parser() -> argparse.ArgumentParser:
     comb.add_argument("folder", help="a folder written by 'aif-cmab sweep'")
     comb.add_argument("--out", default=None, help="netCDF to write (default: FOLDER/combined.nc)")
 
+    bench = sub.add_parser(
+        "bench", help="time a decision, an experiment, the scaling in K, F, C and runs, float32, and the naive reference",
+        description="(a) one decision (EFE of all arms + update), (b) 6 policies x 100 runs x 150 steps, (c) per-step "
+        "cost as K, F, C, runs grow, (d) float32 vs float64, (e) the paper's D-dimensional Newton in NumPy/SciPy "
+        "(tests/naive_reference.py) and the speed-up over it. Prints a table with the targets and writes JSON.",
+    )
+    bench.add_argument("--quick", action="store_true", help="small sizes, for a smoke test")
+    bench.add_argument("--naive", default="tests/naive_reference.py", help="the naive reference module (default: tests/naive_reference.py)")
+    bench.add_argument("--out", default="results/bench.json", help="JSON to write (default: results/bench.json)")
+
     report = sub.add_parser(
         "report", help="write REPORT.md: the paper's figures, the regret table and the paper's claims beside ours",
         description="Reads stationary.nc and dynamic.nc (and trials.nc when present) from RESULTS, writes the figures "
@@ -282,6 +292,23 @@ def _combine(args) -> int:
     return 0
 
 
+def _bench(args) -> int:
+    import json
+    from pathlib import Path
+
+    from evaluation.bench import format_table, run_bench
+
+    t0 = time.perf_counter()
+    result = run_bench(quick=args.quick, naive_path=args.naive)
+    result["bench_seconds"] = time.perf_counter() - t0
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1))
+    print(format_table(result))
+    print(f"wrote {out} ({result['bench_seconds']:.0f} s)")
+    return 0
+
+
 def _report(args) -> int:
     from pathlib import Path
 
@@ -384,7 +411,8 @@ def main(argv=None) -> int:
         return 2
     try:
         return {"run": _run, "plot": _plot, "scene": _scene, "instance": _instance_command,
-                "trials": _trials, "report": _report, "sweep": _sweep, "combine": _combine}[args.command](args)
+                "trials": _trials, "report": _report, "sweep": _sweep, "combine": _combine,
+                "bench": _bench}[args.command](args)
     except (ValueError, OSError) as err:
         print(f"aif-cmab {args.command}: error: {err}", file=sys.stderr)
         return 2

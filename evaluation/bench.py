@@ -1,0 +1,209 @@
+"""``aif-cmab bench``: what a decision, an experiment and a larger study cost on this machine.
+
+(a) one decision of a single agent (K = 10, C = 8, F = 14): the EFE of every
+    arm plus the Laplace update of the chosen one, compiled, median of many;
+(b) one full experiment: 6 policies x 100 runs x 150 steps (dynamic scenario),
+    compilation and run time per policy;
+(c) the per-step cost of the AIF loop (most of (b)) as K, F, C and the number of runs grow;
+(d) float32 against float64 for (a) (float32 in a subprocess, JAX_ENABLE_X64=0);
+(e) the naive reference (``tests/naive_reference.py``: the paper's
+    D-dimensional Newton per arm and outcome in NumPy/SciPy) on the same
+    decision, and the speed-up over it.
+
+Every number is wall time on this machine, after compilation unless named
+compile. Results print as a table and go to JSON.
+"""
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import models  # noqa: F401  (float64 by default)
+from bandits.efe import expected_free_energy
+from bandits.instance import synthetic_instance
+from inference.belief import GaussianBelief, prior_belief
+from inference.laplace import laplace_update
+
+TARGETS = {
+    "decision_ms": 1.0,
+    "experiment_s": 20.0,
+    "naive_speedup": 1000.0,
+}
+
+
+def _agent_state(instance, n_updates: int = 5):
+    """Beliefs of all arms after ``n_updates`` observations each (not the prior: Newton then does real work)."""
+    base = prior_belief(instance.n_features, instance.n_outcomes)
+    means, covs = [], []
+    for k in range(instance.n_arms):
+        b = base
+        for t in range(n_updates):
+            b = laplace_update(b, instance.contexts[k, t], int(instance.labels[k, t]))
+        means.append(b.mean)
+        covs.append(b.cov)
+    return GaussianBelief(jnp.stack(means), jnp.stack(covs))
+
+
+def _preference(n_outcomes, target=4):
+    pref = np.full(n_outcomes, 0.2 / (n_outcomes - 1))
+    pref[target] = 0.8
+    return jnp.asarray(pref)
+
+
+def _median_seconds(fn, *args, repeats: int = 50):
+    jax.block_until_ready(fn(*args))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def bench_decision(repeats: int = 100) -> dict:
+    """(a) EFE of all 10 arms + the update of the argmin arm, one compiled function."""
+    instance = synthetic_instance(0)
+    beliefs = _agent_state(instance)
+    contexts = jnp.asarray(instance.contexts[:, 20])
+    pref = _preference(instance.n_outcomes)
+
+    @jax.jit
+    def decide(beliefs, contexts, pref, outcome):
+        efe = expected_free_energy(beliefs, contexts, pref)
+        arm = jnp.argmin(efe.G)
+        chosen = jax.tree.map(lambda a: a[arm], beliefs)
+        return arm, efe.G, laplace_update(chosen, contexts[arm], outcome, n_outcomes=pref.shape[0])
+
+    seconds = _median_seconds(decide, beliefs, contexts, pref, jnp.asarray(3), repeats=repeats)
+    efe_only = jax.jit(lambda b, x, p: expected_free_energy(b, x, p).G)
+    return {
+        "decision_ms": 1e3 * seconds,
+        "efe_all_arms_ms": 1e3 * _median_seconds(efe_only, beliefs, contexts, pref, repeats=repeats),
+        "dtype": str(beliefs.mean.dtype),
+    }
+
+
+def bench_experiment(n_runs: int = 100, n_steps: int = 150, progress: bool = False) -> dict:
+    """(b) the six policies on the dynamic scenario, on the paper-size synthetic instance."""
+    from evaluation.experiment import run_scenario
+
+    t0 = time.perf_counter()
+    ds = run_scenario("dynamic", n_runs=n_runs, n_steps=n_steps, instance=synthetic_instance(0), progress=progress)
+    wall = time.perf_counter() - t0
+    compile_s = {str(p): float(ds["compile_seconds"].sel(policy=p)) for p in ds["policy"].values}
+    run_s = {str(p): float(ds["run_seconds"].sel(policy=p)) for p in ds["policy"].values}
+    return {"experiment_s": wall, "runs": n_runs, "steps": n_steps, "compile_s": compile_s, "run_s": run_s}
+
+
+def _loop_step_seconds(policy_name: str, n_arms: int, n_features: int, n_outcomes: int, n_runs: int, n_steps: int) -> float:
+    from bandits.policies import make_policy
+    from evaluation.runner import ExperimentConfig, run_experiment
+
+    instance = synthetic_instance(0, n_arms=n_arms, n_features=n_features, n_outcomes=n_outcomes, n_pixels=200,
+                                  present=(min(3, n_outcomes - 1), min(7, n_outcomes)))
+    pref = np.tile(np.asarray(_preference(n_outcomes, 0)), (n_steps, 1))
+    targets = np.zeros(n_steps, np.int32)
+    config = ExperimentConfig(n_runs=n_runs, n_steps=n_steps)
+    _, res = run_experiment(instance, {policy_name: make_policy(policy_name)}, pref, targets, config, progress=False)
+    return res[policy_name].run_seconds / n_steps
+
+
+SCALING = {
+    "K": [5, 10, 20, 40, 80],
+    "F": [4, 8, 14, 28],
+    "C": [3, 8, 16, 32],
+    "runs": [1, 10, 100, 1000],
+}
+
+
+def bench_scaling(n_steps: int = 3, base_runs: int = 10, axes=SCALING, policies=("aif",)) -> dict:
+    """(c) per-step seconds of the compiled loop, one axis varied at a time from K=10, F=14, C=8, runs=base_runs."""
+    out = {}
+    for policy in policies:
+        for axis, values in axes.items():
+            for v in values:
+                k, f, c, r = 10, 14, 8, base_runs
+                k, f, c, r = {"K": (v, f, c, r), "F": (k, v, c, r), "C": (k, f, v, r), "runs": (k, f, c, v)}[axis]
+                out[f"{policy} {axis}={v}"] = _loop_step_seconds(policy, k, c, f, r, n_steps)
+    return out
+
+
+def bench_float32(repeats: int = 100) -> dict:
+    """(d) (a) again in a fresh process with float32."""
+    code = ("import json; from evaluation.bench import bench_decision; "
+            f"print(json.dumps(bench_decision({repeats})))")
+    env = dict(os.environ, JAX_ENABLE_X64="0")
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def _load_naive(path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("naive_reference", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def bench_naive(path, n_decisions: int = 2) -> dict:
+    """(e) the paper's way, on the same state as (a); seconds per decision (median over ``n_decisions``)."""
+    naive = _load_naive(path)
+    instance = synthetic_instance(0)
+    beliefs = _agent_state(instance)
+    means, covs = np.asarray(beliefs.mean), np.asarray(beliefs.cov)
+    pref = np.asarray(_preference(instance.n_outcomes))
+    times = []
+    for t in range(n_decisions):
+        contexts = instance.contexts[:, 20 + t]
+        t0 = time.perf_counter()
+        naive.naive_decision(means, covs, contexts, pref, lambda arm: 3)
+        times.append(time.perf_counter() - t0)
+    return {"naive_decision_s": float(np.median(times)), "n_decisions": n_decisions}
+
+
+def run_bench(*, quick: bool = False, naive_path=None, progress: bool = False) -> dict:
+    """All of (a)-(e); ``quick`` shrinks (b) and (c) for a smoke test."""
+    result = {"machine": {"python": platform.python_version(), "jax": jax.__version__, "devices": [str(d) for d in jax.devices()],
+                          "cpus": os.cpu_count()}}
+    result["decision"] = bench_decision(20 if quick else 100)
+    result["float32"] = bench_float32(20 if quick else 100)
+    result["experiment"] = bench_experiment(*(4, 10) if quick else (100, 150), progress=progress)
+    axes = {"K": [5, 10], "runs": [1, 10]} if quick else SCALING
+    result["scaling_step_s"] = bench_scaling(n_steps=2 if quick else 3, base_runs=2 if quick else 10, axes=axes)
+    if naive_path is not None and Path(naive_path).exists():
+        result["naive"] = bench_naive(naive_path, 1)
+        result["naive"]["speedup"] = result["naive"]["naive_decision_s"] / (result["decision"]["decision_ms"] / 1e3)
+    return result
+
+
+def format_table(result: dict) -> str:
+    """The bench result as a plain-text table with the targets beside."""
+    d, e = result["decision"], result["experiment"]
+    rows = [
+        ("(a) one decision, K=10 C=8 F=14 (EFE all arms + update)", f"{d['decision_ms']:.2f} ms", f"<= {TARGETS['decision_ms']:g} ms"),
+        ("    EFE of all 10 arms alone", f"{d['efe_all_arms_ms']:.2f} ms", ""),
+        (f"(b) 6 policies x {e['runs']} runs x {e['steps']} steps, wall", f"{e['experiment_s']:.1f} s", f"<= {TARGETS['experiment_s']:g} s"),
+    ]
+    for p in e["compile_s"]:
+        rows.append((f"    {p}: compile / run", f"{e['compile_s'][p]:.1f} / {e['run_s'][p]:.1f} s", ""))
+    for name, sec in result["scaling_step_s"].items():
+        rows.append((f"(c) per step, {name}", f"{1e3 * sec:.2f} ms", "linear in K and runs"))
+    f32 = result["float32"]
+    rows.append(("(d) one decision, float32", f"{f32['decision_ms']:.2f} ms", f"float64 {d['decision_ms']:.2f} ms"))
+    if "naive" in result:
+        n = result["naive"]
+        rows.append(("(e) naive D-dim Newton (NumPy/SciPy), one decision", f"{n['naive_decision_s']:.2f} s", ""))
+        rows.append(("    speed-up of (a) over it", f"{n['speedup']:.0f}x", f">= {TARGETS['naive_speedup']:g}x"))
+    width = max(len(r[0]) for r in rows)
+    lines = [f"{'benchmark':<{width}}  {'measured':>16}  target", "-" * (width + 34)]
+    lines += [f"{a:<{width}}  {b:>16}  {c}" for a, b, c in rows]
+    return "\n".join(lines)

@@ -1,0 +1,53 @@
+"""The naive reference agrees with the framework, so the bench's speed-up compares the same work; the bench's pieces run."""
+
+import numpy as np
+import pytest
+from naive_reference import naive_decision, naive_efe, naive_update
+
+from bandits import expected_free_energy, synthetic_instance
+from evaluation.bench import _agent_state, _preference, bench_scaling, format_table
+from inference import laplace_update
+
+
+@pytest.fixture(scope="module")
+def state():
+    instance = synthetic_instance(0, n_arms=3)
+    return instance, _agent_state(instance, n_updates=3), np.asarray(_preference(instance.n_outcomes))
+
+
+def test_naive_efe_equals_the_logit_space_efe(state):
+    instance, beliefs, pref = state
+    for k in range(instance.n_arms):
+        mean, cov = np.asarray(beliefs.mean[k]), np.asarray(beliefs.cov[k])
+        x = instance.contexts[k, 30]
+        g, q, kl = naive_efe(mean, cov, x, pref)
+        ours = expected_free_energy(beliefs, instance.contexts[:, 30], pref)
+        assert g == pytest.approx(float(ours.G[k]), abs=1e-7)
+        np.testing.assert_allclose(q, np.asarray(ours.q[k]), atol=1e-8)
+
+
+def test_naive_update_and_decision_equal_the_framework(state):
+    instance, beliefs, pref = state
+    x = instance.contexts[1, 31]
+    mean, cov = naive_update(np.asarray(beliefs.mean[1]), np.asarray(beliefs.cov[1]), x, 5, instance.n_outcomes)
+    import jax
+
+    ours = laplace_update(jax.tree.map(lambda a: a[1], beliefs), x, 5)
+    np.testing.assert_allclose(mean, np.asarray(ours.mean), atol=1e-9)
+    np.testing.assert_allclose(cov, np.asarray(ours.cov), atol=1e-9)
+    arm, g, *_ = naive_decision(np.asarray(beliefs.mean), np.asarray(beliefs.cov), instance.contexts[:, 31], pref, lambda a: 5)
+    assert arm == int(np.argmin(np.asarray(expected_free_energy(beliefs, instance.contexts[:, 31], pref).G)))
+
+
+def test_scaling_and_table_run_on_tiny_sizes():
+    steps = bench_scaling(n_steps=2, base_runs=1, axes={"K": [3]}, policies=("ts",))
+    assert list(steps) == ["ts K=3"] and steps["ts K=3"] > 0
+    fake = {
+        "decision": {"decision_ms": 2.0, "efe_all_arms_ms": 1.5},
+        "float32": {"decision_ms": 1.0},
+        "experiment": {"experiment_s": 30.0, "runs": 100, "steps": 150, "compile_s": {"aif": 6.0}, "run_s": {"aif": 20.0}},
+        "scaling_step_s": steps,
+        "naive": {"naive_decision_s": 10.0, "speedup": 5000.0},
+    }
+    table = format_table(fake)
+    assert "2.00 ms" in table and "<= 1 ms" in table and "5000x" in table and "ts K=3" in table
