@@ -42,11 +42,12 @@ TARGETS = {
 def _agent_state(instance, n_updates: int = 5):
     """Beliefs of all arms after ``n_updates`` observations each (not the prior: Newton then does real work)."""
     base = prior_belief(instance.n_features, instance.n_outcomes)
+    update = jax.jit(lambda b, x, o: laplace_update(b, x, o, n_outcomes=instance.n_outcomes))
     means, covs = [], []
     for k in range(instance.n_arms):
         b = base
         for t in range(n_updates):
-            b = laplace_update(b, instance.contexts[k, t], int(instance.labels[k, t]))
+            b = update(b, jnp.asarray(instance.contexts[k, t]), jnp.asarray(instance.labels[k, t]))
         means.append(b.mean)
         covs.append(b.cov)
     return GaussianBelief(jnp.stack(means), jnp.stack(covs))
@@ -126,13 +127,15 @@ SCALING = {
 
 def bench_scaling(n_steps: int = 3, base_runs: int = 10, axes=SCALING, policies=("aif",)) -> dict:
     """(c) per-step seconds of the compiled loop, one axis varied at a time from K=10, F=14, C=8, runs=base_runs."""
-    out = {}
+    out, seen = {}, {}
     for policy in policies:
         for axis, values in axes.items():
             for v in values:
                 k, f, c, r = 10, 14, 8, base_runs
                 k, f, c, r = {"K": (v, f, c, r), "F": (k, v, c, r), "C": (k, f, v, r), "runs": (k, f, c, v)}[axis]
-                out[f"{policy} {axis}={v}"] = _loop_step_seconds(policy, k, c, f, r, n_steps)
+                if (policy, k, f, c, r) not in seen:  # the base point sits on every axis: time it once
+                    seen[policy, k, f, c, r] = _loop_step_seconds(policy, k, c, f, r, n_steps)
+                out[f"{policy} {axis}={v}"] = seen[policy, k, f, c, r]
     return out
 
 
