@@ -76,6 +76,17 @@ class Scenario:
         return {name: make_policy(name, **self.policies.get(name, {})) for name in names}
 
 
+def read_toml(path, kind: str) -> dict:
+    """Parse a TOML file; a missing file or a syntax error is a ``ValueError`` naming the file and its ``kind``."""
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"no such {kind}: {path}")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{path}: {err}") from None
+
+
 def _scenario_dirs() -> list[Path]:
     extra = [Path(p) for p in os.environ.get("AIF_CMAB_SCENARIOS", "").split(os.pathsep) if p]
     return extra + [Path(str(resources.files("evaluation") / "scenario_files"))]
@@ -91,12 +102,7 @@ def load_scenario(path) -> Scenario:
         unknown policy or hyperparameter; the message names the file.
     """
     path = Path(path)
-    if not path.exists():
-        raise ValueError(f"no such scenario file: {path}")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"{path}: {err}") from None
+    raw = read_toml(path, "scenario file")
     unknown = set(raw) - _TOP_KEYS
     if unknown:
         raise ValueError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(_TOP_KEYS))}")

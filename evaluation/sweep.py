@@ -34,7 +34,6 @@ import json
 import os
 import tempfile
 import time
-import tomllib
 import traceback
 from pathlib import Path
 
@@ -59,13 +58,10 @@ def load_spec(path) -> dict:
         For a missing file, an empty grid, an empty value list, an unknown
         parameter, or a hyperparameter that the cell's policy does not have.
     """
+    from evaluation.scenarios import read_toml
+
     path = Path(path)
-    if not path.exists():
-        raise ValueError(f"no such sweep spec: {path}")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"{path}: {err}") from None
+    raw = read_toml(path, "sweep spec")
     unknown = set(raw) - {"name", "retries", "base", "grid", "description"}
     if unknown:
         raise ValueError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}")

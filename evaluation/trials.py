@@ -9,7 +9,6 @@ a loop over scenarios here.
 """
 
 import itertools
-import tomllib
 from importlib import resources
 from pathlib import Path
 
@@ -27,10 +26,10 @@ def load_trials(path=None) -> dict:
     ValueError
         For a missing grid, an empty value list or an unknown policy or hyperparameter.
     """
+    from evaluation.scenarios import read_toml
+
     path = Path(str(resources.files("evaluation") / "scenario_files" / "initial_trials.toml")) if path is None else Path(path)
-    if not path.exists():
-        raise ValueError(f"no such trials file: {path}")
-    raw = tomllib.loads(path.read_text())
+    raw = read_toml(path, "trials file")
     grid = raw.get("grid")
     if not grid:
         raise ValueError(f"{path}: no [grid.<policy>] table")
