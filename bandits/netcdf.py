@@ -2,25 +2,33 @@
 
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import xarray as xr
 
 
-def write_netcdf(ds: xr.Dataset, path, encoding: dict | None = None) -> Path:
-    """Write ``ds`` atomically (temporary file, then rename) with the netCDF4 engine.
+@contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside ``path``; it is renamed onto ``path`` when the block ends without error.
 
     A reader never sees a half-written file, and an interrupted write leaves the
-    previous file (if any) in place.
+    previous file (if any) in place and no temporary file behind.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
-        ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding)
+        yield tmp
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
-    return path
+
+
+def write_netcdf(ds: xr.Dataset, path, encoding: dict | None = None) -> Path:
+    """Write ``ds`` atomically (:func:`atomic_path`) with the netCDF4 engine."""
+    with atomic_path(path) as tmp:
+        ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding)
+    return Path(path)

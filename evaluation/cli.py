@@ -221,14 +221,9 @@ def _run(args) -> int:
 
 
 def _instance(spec: str):
-    from bandits.instance import synthetic_instance
-    from bandits.scene import default_instance, open_instance
+    from bandits.scene.default import resolve_instance
 
-    if spec == "cuprite":
-        return default_instance(progress=True)
-    if spec == "gaussian":
-        return synthetic_instance(0)
-    return open_instance(spec)
+    return resolve_instance(spec, progress=True)
 
 
 def _plot(args) -> int:
@@ -315,14 +310,9 @@ def _report(args) -> int:
     from bandits.scene import open_instance_dataset
     from evaluation.report import write_report
 
-    instance_ds = None
-    if args.instance == "cuprite":
-        from bandits.scene.default import default_instance, default_instance_path
+    from bandits.scene.default import instance_path
 
-        default_instance(progress=True)
-        instance_ds = open_instance_dataset(default_instance_path())
-    elif args.instance != "none":
-        instance_ds = open_instance_dataset(args.instance)
+    instance_ds = None if args.instance == "none" else open_instance_dataset(instance_path(args.instance, progress=True))
     figures = args.instance_figures or str(Path(args.results) / "instance")
     path = write_report(args.results, args.out, instance_ds=instance_ds, instance_figures=figures)
     print(f"wrote {path}")
@@ -376,12 +366,9 @@ def _instance_command(args) -> int:
     from evaluation.scene_plots import instance_figures
 
     if args.instance_command == "plot":
-        if args.instance == "cuprite":
-            from bandits.scene.default import default_instance, default_instance_path
+        from bandits.scene.default import instance_path
 
-            default_instance(progress=True)
-            args.instance = default_instance_path()
-        for p in instance_figures(open_instance_dataset(args.instance), args.out):
+        for p in instance_figures(open_instance_dataset(instance_path(args.instance, progress=True)), args.out):
             print(f"wrote {p}")
         return 0
     if args.sites <= 0:

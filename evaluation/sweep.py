@@ -31,8 +31,6 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import os
-import tempfile
 import time
 import traceback
 from pathlib import Path
@@ -136,20 +134,11 @@ def is_complete(path: Path, cell: dict) -> bool:
         return False
 
 
-def _instance(spec: str):
-    from bandits.instance import synthetic_instance
-    from bandits.scene import default_instance, open_instance
-
-    if spec == "cuprite":
-        return default_instance()
-    if spec == "gaussian":
-        return synthetic_instance(0)
-    return open_instance(spec)
-
-
 def run_cell(cell: dict, out_dir: str) -> str:
     """Run one cell and write its file atomically; returns the path. Top level, so Dask can ship it."""
+    from bandits.netcdf import write_netcdf
     from bandits.policies import make_policy
+    from bandits.scene.default import resolve_instance
     from evaluation.experiment import run_scenario
 
     config = cell_config(cell)
@@ -163,23 +152,14 @@ def run_cell(cell: dict, out_dir: str) -> str:
         mode=config.get("mode"),
         seed=config.get("seed"),
         backend=config.get("backend"),
-        instance=_instance(config.get("instance", "cuprite")),
+        instance=resolve_instance(config.get("instance", "cuprite")),
         progress=False,
     )
     swept = {k: config[k] for k in cell.get("_swept", []) if k != "policy"}
     ds = ds.expand_dims({k: [v] for k, v in swept.items()})
     ds.attrs[CELL_ATTR] = json.dumps(config, sort_keys=True)
     ds.attrs["sweep_block"] = int(cell.get("_block", 0))
-    path = cell_path(out_dir, cell)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=out_dir)
-    os.close(fd)
-    try:
-        ds.to_netcdf(tmp, engine="netcdf4")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return str(path)
+    return str(write_netcdf(ds, cell_path(out_dir, cell)))
 
 
 def _claim_folder(out_dir: Path, spec: dict) -> None:

@@ -37,9 +37,9 @@ def default_instance_path() -> Path:
     return cache_dir() / f"cuprite-synthetic-seed{SEED}-{pipeline_fingerprint()}.nc"
 
 
-def default_instance(progress: bool = False) -> BanditInstance:
-    """The default instance, read from the cache or built (about 20 s) and cached."""
-    from bandits.scene.build import build_instance, open_instance, write_instance
+def ensure_default_instance(progress: bool = False) -> Path:
+    """Path of the cached default instance, built first (about 20 s) when missing."""
+    from bandits.scene.build import build_instance, write_instance
     from bandits.scene.synthetic import synthetic_scene
 
     path = default_instance_path()
@@ -47,4 +47,26 @@ def default_instance(progress: bool = False) -> BanditInstance:
         if progress:
             print(f"building the default instance (synthetic Cuprite-like scene, seed {SEED}) into {path}")
         write_instance(build_instance(synthetic_scene(SEED), progress=progress), path)
-    return open_instance(path)
+    return path
+
+
+def default_instance(progress: bool = False) -> BanditInstance:
+    """The default instance, read from the cache or built and cached."""
+    from bandits.scene.build import open_instance
+
+    return open_instance(ensure_default_instance(progress))
+
+
+def instance_path(spec, progress: bool = False) -> Path:
+    """``"cuprite"`` -> the cached default instance (built if missing); anything else is a file path."""
+    return ensure_default_instance(progress) if str(spec) == "cuprite" else Path(spec)
+
+
+def resolve_instance(spec, progress: bool = False) -> BanditInstance:
+    """The instance a CLI or sweep names: ``cuprite`` (default), ``gaussian`` (seeded, no scene) or a file."""
+    from bandits.instance import synthetic_instance
+    from bandits.scene.build import open_instance
+
+    if str(spec) == "gaussian":
+        return synthetic_instance(0)
+    return open_instance(instance_path(spec, progress))

@@ -13,15 +13,13 @@ The pipeline's invalid mask is the union of missing spectra and missing labels
 (:func:`write_scene_blocks`) and read lazily (:func:`open_scene`).
 """
 
-import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-from bandits.netcdf import write_netcdf
+from bandits.netcdf import atomic_path, write_netcdf
 
 REQUIRED = ("reflectance", "wavelength", "label", "label_name", "valid")
 
@@ -98,11 +96,7 @@ def write_scene_blocks(
         raise ValueError(f"label map shape {np.shape(label)} differs from the cube's {(height, width)}")
     ds = _base_dataset(label, label_names, wavelength, fwhm, attrs)
     n_bands = ds.sizes["band"]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         ds.to_netcdf(tmp, engine="netcdf4", encoding={"valid": {"dtype": "u1"}})
         with netCDF4.Dataset(tmp, "a") as nc:
             refl = nc.createVariable(
@@ -119,11 +113,7 @@ def write_scene_blocks(
                     raise ValueError(f"block {y0}:{y1} has shape {block.shape}, expected {(y1 - y0, width, n_bands)}")
                 refl[y0:y1] = block
                 valid[y0:y1] = np.isfinite(block).all(axis=-1).astype(np.uint8)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return path
+    return Path(path)
 
 
 def write_scene(ds: xr.Dataset, path) -> Path:
