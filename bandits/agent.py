@@ -18,8 +18,8 @@ import xarray as xr
 from bandits.policies import POLICIES, make_policy
 from bandits.policies.base import DecisionView
 from bandits.preferences import target_preference, validate_preference
-from inference.backend import get_backend
-from inference.belief import GaussianBelief, prior_belief
+from inference.backend import BATCH_BACKENDS, get_backend
+from inference.belief import prior_belief
 from inference.validation import check_context, check_outcome
 
 
@@ -46,9 +46,14 @@ class Agent:
         A label name or index (0.8 on it, the rest shared) or a full vector.
         Defaults to the first label.
     backend : str
-        Inference back-end name (see :func:`inference.get_backend`).
+        Inference back-end name (see :func:`inference.get_backend`):
+        ``laplace``, ``laplace-batch``, ``nuts`` or ``vi``.
     prior_mean, prior_var : float
         The prior ``N(prior_mean 1, prior_var I)`` of every arm.
+    capacity : int
+        Most observations one arm may get with a batch back-end (its history buffer).
+    backend_options : dict, optional
+        Options of the back-end (see :func:`inference.get_backend`).
 
     Examples
     --------
@@ -72,6 +77,8 @@ class Agent:
         backend: str = "laplace",
         prior_mean: float = 0.5,
         prior_var: float = 5.0,
+        capacity: int = 256,
+        backend_options: dict | None = None,
     ):
         self.label_names = tuple(label_names)
         self.n_arms, self.n_features = int(n_arms), int(n_features)
@@ -80,10 +87,20 @@ class Agent:
         if self.policy_name == "oracle":
             raise ValueError("the oracle needs the true parameters; it runs only in the simulator")
         self.backend_name = backend
-        self._backend = get_backend(backend)
+        self.capacity = int(capacity)
+        self.backend_options = dict(backend_options or {})
+        self._backend = get_backend(
+            backend,
+            n_features=self.n_features,
+            n_outcomes=self.n_outcomes,
+            capacity=self.capacity,
+            prior_mean=prior_mean,
+            prior_var=prior_var,
+            **self.backend_options,
+        )
         self.prior_mean, self.prior_var = float(prior_mean), float(prior_var)
         prior = prior_belief(n_features, self.n_outcomes, prior_mean=prior_mean, prior_var=prior_var, n_arms=n_arms)
-        self.state = self._backend.init(prior)
+        self.state = jax.vmap(self._backend.init)(prior)
         self.counts = np.zeros(n_arms, dtype=np.int64)
         self.reward_sums = np.zeros(n_arms)
         self.last_info = None
@@ -98,7 +115,11 @@ class Agent:
     @property
     def belief(self):
         """The current belief per arm (stacked over K)."""
-        return self._backend.belief(self.state)
+        return jax.vmap(self._backend.belief)(self.state)
+
+    @property
+    def _dtype(self):
+        return jax.tree.leaves(self.state)[0].dtype
 
     @property
     def target(self) -> int:
@@ -122,7 +143,7 @@ class Agent:
 
     def decide(self, key, contexts) -> int:
         """Choose an arm given the contexts ``(K, C)`` that the sites show now."""
-        contexts = jnp.asarray(contexts, dtype=self.belief.mean.dtype)
+        contexts = jnp.asarray(contexts, dtype=self._dtype)
         check_context(contexts, self.n_features, name="contexts", batch_shape=(self.n_arms,))
         view = DecisionView(
             contexts=contexts,
@@ -145,9 +166,14 @@ class Agent:
         """
         if not 0 <= int(arm) < self.n_arms:
             raise ValueError(f"arm must be in 0..{self.n_arms - 1}, got {arm}")
-        context = jnp.asarray(context, dtype=self.belief.mean.dtype)
+        context = jnp.asarray(context, dtype=self._dtype)
         check_context(context, self.n_features)
         check_outcome(outcome, self.n_outcomes)
+        if self.backend_name in BATCH_BACKENDS and self.counts[arm] >= self.capacity:
+            raise ValueError(
+                f"arm {arm} has {self.capacity} observations, the history capacity of back-end "
+                f"{self.backend_name!r}; build the agent with a larger capacity="
+            )
         key = jax.random.PRNGKey(0) if key is None else key
         arm_state = jax.tree.map(lambda a: a[arm], self.state)
         new = self._update(key, arm_state, context, jnp.asarray(outcome))
@@ -156,26 +182,35 @@ class Agent:
         self.reward_sums[arm] += float(int(outcome) == self.target)
 
     def to_dataset(self) -> xr.Dataset:
-        """The agent's state as an xarray Dataset (dims ``arm, coef, coef2, outcome``)."""
-        belief = self.belief
-        if not isinstance(belief, GaussianBelief):
-            raise ValueError("only Gaussian beliefs can be saved so far")
+        """The agent's state as an xarray Dataset.
+
+        Every leaf of the back-end state (stacked over arms) is a variable
+        ``state_<i>`` with dims ``(arm, state_<i>_0, ...)``, so any back-end
+        (a Gaussian, a history with NUTS draws, guide parameters) saves and
+        loads exactly; ``counts``, ``reward_sums`` and ``preference`` sit beside.
+        """
         config = {
             "policy": self.policy_name,
             "policy_params": asdict(self.policy),
             "backend": self.backend_name,
+            "backend_options": self.backend_options,
+            "capacity": self.capacity,
             "prior_mean": self.prior_mean,
             "prior_var": self.prior_var,
             "n_features": self.n_features,
         }
+        data = {
+            "counts": ("arm", self.counts),
+            "reward_sums": ("arm", self.reward_sums),
+            "preference": ("outcome", self.preference),
+        }
+        for i, leaf in enumerate(jax.tree.leaves(self.state)):
+            leaf = np.asarray(leaf)
+            if leaf.dtype == bool:
+                leaf = leaf.astype(np.int8)
+            data[f"state_{i}"] = (("arm",) + tuple(f"state_{i}_{j}" for j in range(leaf.ndim - 1)), leaf)
         return xr.Dataset(
-            {
-                "mean": (("arm", "coef"), np.asarray(belief.mean)),
-                "cov": (("arm", "coef", "coef2"), np.asarray(belief.cov)),
-                "counts": ("arm", self.counts),
-                "reward_sums": ("arm", self.reward_sums),
-                "preference": ("outcome", self.preference),
-            },
+            data,
             coords={"outcome": list(self.label_names), "arm": np.arange(self.n_arms)},
             attrs={"aif_cmab_agent": json.dumps(config)},
         )
@@ -201,10 +236,14 @@ class Agent:
             backend=config["backend"],
             prior_mean=config["prior_mean"],
             prior_var=config["prior_var"],
+            capacity=config.get("capacity", 256),
+            backend_options=config.get("backend_options"),
         )
-        agent.state = agent._backend.init(
-            GaussianBelief(jnp.asarray(ds["mean"].values), jnp.asarray(ds["cov"].values))
-        )
+        leaves, treedef = jax.tree.flatten(agent.state)
+        loaded = [
+            jnp.asarray(ds[f"state_{i}"].values.astype(np.asarray(leaf).dtype)) for i, leaf in enumerate(leaves)
+        ]
+        agent.state = jax.tree.unflatten(treedef, loaded)
         agent.counts = ds["counts"].values.astype(np.int64)
         agent.reward_sums = ds["reward_sums"].values.astype(float)
         return agent

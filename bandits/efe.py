@@ -10,14 +10,12 @@ For a belief ``q(theta)`` at context ``x`` and a preference ``p_pref``
       = -\\mathbb{E}_{q(o)} \\log p_{\\mathrm{pref}}(o)
         - \\mathbb{E}_{q(o)} \\mathrm{KL}(q(\\theta \\mid o) \\,\\|\\, q(\\theta)).
 
-Methods:
-
-- ``"laplace"`` (the paper's): ``q(o)`` from the Laplace evidence of each
-  outcome (renormalised), ``KL_o`` from the Laplace posterior, all in logit
-  space; ``G`` by the second form, ``ambiguity = G - risk``.
-- ``"mc"``: ``n_samples`` logit draws ``z ~ N(m, S)``;
-  ``q(o) = mean softmax(z)``, ``ambiguity = mean H(softmax(z))``, ``G`` by the
-  first form.
+The two integrals ``q(o)`` and the ambiguity come from one of the
+approximations of :mod:`inference.outcome_integrals`, chosen by name
+(``method``): ``"laplace"`` (the paper's), ``"mc"``, ``"unscented"``,
+``"probit"``, ``"laplace-bridge"``. With a sample belief (NUTS), ``"mc"`` is
+Monte Carlo over its posterior draws and the others use the moment-matched
+logit Gaussian.
 """
 
 from typing import NamedTuple
@@ -28,11 +26,12 @@ import numpy as np
 from jax import Array
 
 from bandits.preferences import validate_preference
-from inference.belief import GaussianBelief
-from inference.predictive import laplace_predictive, sample_outcome_probs
+from inference.belief import SampleBelief
+from inference.outcome_integrals import APPROXIMATIONS, OutcomeIntegrals, OutcomeMoments, get_integrals
+from inference.predictive import outcome_moments
 from inference.validation import check_context, is_concrete
 
-METHODS = ("laplace", "mc")
+METHODS = tuple(APPROXIMATIONS)
 
 
 class EFE(NamedTuple):
@@ -42,9 +41,10 @@ class EFE(NamedTuple):
     ----------
     G : expected free energy, ``risk + ambiguity``.
     risk : ``KL(q(o) || p_pref)``.
-    ambiguity : expected entropy of the outcome, ``G - risk``.
+    ambiguity : expected entropy of the outcome.
     q : predictive outcome distribution ``q(o)``.
-    raw_mass : Laplace evidence summed over o before renormalising (1 for ``"mc"``).
+    raw_mass : the approximation's mass of ``q`` before renormalising
+        (the Laplace evidence's sum; 1 for the others).
     """
 
     G: Array
@@ -58,44 +58,53 @@ def _risk(q: Array, log_pref: Array) -> Array:
     return jnp.sum(q * (jnp.log(jnp.clip(q, jnp.finfo(q.dtype).tiny)) - log_pref))
 
 
-def laplace_efe(belief: GaussianBelief, context: Array, log_pref: Array) -> EFE:
-    """Paper's Laplace EFE for one arm (see module docstring)."""
-    pred = laplace_predictive(belief, context)
-    g = -jnp.sum(pred.q * log_pref) - jnp.sum(pred.q * pred.kl)
-    risk = _risk(pred.q, log_pref)
-    return EFE(g, risk, g - risk, pred.q, pred.raw_mass)
+def efe_from_moments(moments: OutcomeMoments, log_pref: Array) -> EFE:
+    """``G = KL(q || p_pref) + ambiguity`` from an approximation's outcome moments."""
+    risk = _risk(moments.q, log_pref)
+    return EFE(risk + moments.ambiguity, risk, moments.ambiguity, moments.q, moments.raw_mass)
 
 
-def mc_efe(key: Array, belief: GaussianBelief, context: Array, log_pref: Array, n_samples: int) -> EFE:
-    """Monte Carlo EFE for one arm from ``n_samples`` logit draws."""
-    probs = sample_outcome_probs(key, belief, context, n_samples)
-    q = jnp.mean(probs, axis=0)
-    entropy = -jnp.sum(jax.scipy.special.xlogy(probs, probs), axis=-1)
-    ambiguity = jnp.mean(entropy)
-    risk = _risk(q, log_pref)
-    return EFE(risk + ambiguity, risk, ambiguity, q, jnp.ones((), q.dtype))
+def arm_efe(integrals: OutcomeIntegrals, key: Array, belief, context: Array, log_pref: Array) -> EFE:
+    """EFE of one arm (belief of one arm, context (C,)) under ``integrals``."""
+    return efe_from_moments(outcome_moments(integrals, key, belief, context), log_pref)
+
+
+def all_arms_efe(integrals: OutcomeIntegrals, key: Array, beliefs, contexts: Array, log_pref: Array) -> EFE:
+    """EFE of every arm: beliefs stacked over K, contexts (K, C); fields (K,)."""
+    keys = jax.random.split(key, contexts.shape[0])
+    return jax.vmap(lambda k, b, x: arm_efe(integrals, k, b, x, log_pref))(keys, beliefs, contexts)
+
+
+def _dim_and_batch(belief) -> tuple[int, bool]:
+    if isinstance(belief, SampleBelief):
+        return belief.draws.shape[-1], belief.draws.ndim == 3
+    return belief.mean.shape[-1], belief.mean.ndim == 2
 
 
 def expected_free_energy(
-    belief: GaussianBelief,
+    belief,
     context: Array,
     preference: Array,
     method: str = "laplace",
     key: Array | None = None,
     n_samples: int = 2048,
+    **options,
 ) -> EFE:
     """EFE of one arm (context (C,)) or of every arm (contexts (K, C), belief stacked over K).
 
     Parameters
     ----------
-    belief : GaussianBelief, mean (D,) or (K, D)
+    belief : GaussianBelief (mean (D,) or (K, D)) or SampleBelief (draws (S, D) or (K, S, D))
     context : Array, (C,) or (K, C)
     preference : Array, (F,)
         A distribution over outcomes (checked when concrete).
-    method : {"laplace", "mc"}
-    key : PRNG key, required for ``"mc"``
+    method : str
+        One of :data:`METHODS`.
+    key : PRNG key, required for ``"mc"`` on a Gaussian belief
     n_samples : int
         Logit draws per arm for ``"mc"``.
+    **options
+        Further options of the approximation (``kappa`` for ``"unscented"``).
 
     Returns
     -------
@@ -108,35 +117,27 @@ def expected_free_energy(
         Unknown method, missing key, ``n_samples <= 0``, a preference that is
         not a distribution, or contexts of the wrong shape or with NaN.
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown EFE method {method!r}; choose one of {', '.join(METHODS)}")
-    batched = belief.mean.ndim == 2
-    dim, n_out = belief.mean.shape[-1], np.shape(preference)[-1] if np.ndim(preference) else 0
+    integrals = get_integrals(method, n_samples=n_samples, **options)
+    dim, batched = _dim_and_batch(belief)
+    n_out = np.shape(preference)[-1] if np.ndim(preference) else 0
     if n_out < 2 or dim % n_out:
         raise ValueError(f"a preference over F = {n_out} outcomes does not fit a belief of length D = {dim} = (C + 1) F")
     n_features = dim // n_out - 1
+    dtype = jax.tree.leaves(belief)[0].dtype
     check_context(
         context,
         n_features,
         name=f"context (belief D = {dim}, preference F = {n_out})",
-        batch_shape=belief.mean.shape[:1] if batched else None,
+        batch_shape=jax.tree.leaves(belief)[0].shape[:1] if batched else None,
     )
     if is_concrete(preference):
         preference = validate_preference(preference, n_out)
-    preference = jnp.asarray(preference, dtype=belief.mean.dtype)
-    context = jnp.asarray(context, dtype=belief.mean.dtype)
-    log_pref = jnp.log(preference)
-    if method == "laplace":
-        fn = lambda b, x, k: laplace_efe(b, x, log_pref)  # noqa: E731
-    else:
-        if key is None:
-            raise ValueError("method 'mc' draws samples: pass a PRNG key")
-        if int(n_samples) <= 0:
-            raise ValueError(f"n_samples must be positive, got {n_samples}")
-        fn = lambda b, x, k: mc_efe(k, b, x, log_pref, int(n_samples))  # noqa: E731
+    log_pref = jnp.log(jnp.asarray(preference, dtype=dtype))
+    context = jnp.asarray(context, dtype=dtype)
     if key is None:
+        if integrals.needs_key and not isinstance(belief, SampleBelief):
+            raise ValueError(f"method {method!r} draws samples: pass a PRNG key")
         key = jax.random.PRNGKey(0)
     if not batched:
-        return fn(belief, context, key)
-    keys = jax.random.split(key, belief.mean.shape[0])
-    return jax.vmap(fn)(belief, context, keys)
+        return arm_efe(integrals, key, belief, context, log_pref)
+    return all_arms_efe(integrals, key, belief, context, log_pref)

@@ -54,7 +54,22 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--steps", type=int, default=None, help="decision steps (default: the scenario's, 100 stationary, 150 dynamic)")
     run.add_argument("--policies", default=None, help=POLICY_HELP + " (default: the scenario's six)")
     run.add_argument("--mode", default=None, help="outcome of a chosen site: label (the drawn pixel's label, the paper's) or model (a draw from softmax(Theta*)); default: the scenario's")
-    run.add_argument("--backend", default=None, help="inference back-end (default: the scenario's, laplace: the online logit-space Laplace)")
+    run.add_argument(
+        "--backend", default=None,
+        help="inference back-end: laplace (the online logit-space Laplace, the paper's), laplace-batch (MAP and "
+        "Hessian over each arm's history), nuts (NumPyro NUTS, warm-started) or vi (NumPyro SVI, autoguide); "
+        "default: the scenario's, laplace",
+    )
+    run.add_argument(
+        "--backend-option", action="append", default=[], metavar="KEY=VALUE",
+        help="an option of the back-end, repeatable: nuts num_warmup, num_samples, max_tree_depth; vi guide "
+        "(multivariate, normal, lowrank), num_steps, num_particles, learning_rate, rank; laplace-batch tol, max_iter",
+    )
+    run.add_argument(
+        "--efe", default=None,
+        help="EFE approximation of the aif policy: laplace (the paper's), mc, unscented, probit, laplace-bridge "
+        "(default: the scenario's, laplace)",
+    )
     run.add_argument(
         "--instance", default="cuprite",
         help="bandit instance: cuprite (default; the synthetic Cuprite-like scene through the pipeline, built once "
@@ -190,11 +205,15 @@ def _run(args) -> int:
         raise ValueError(f"--steps must be positive, got {args.steps}")
     from bandits.policies import parse_policies
     from evaluation.scenarios import get_scenario
-    from inference.backend import get_backend
+    from inference.backend import check_backend
+    from inference.outcome_integrals import get_integrals
 
     # Check every name before the (possibly slow) instance is built.
     scenario = get_scenario(args.scenario)
-    get_backend(args.backend or scenario.backend)
+    check_backend(args.backend or scenario.backend)
+    if args.efe is not None:
+        get_integrals(args.efe)
+    backend_options = parse_options(args.backend_option)
     if args.policies is not None:
         parse_policies(args.policies)
     t0 = time.perf_counter()
@@ -207,6 +226,8 @@ def _run(args) -> int:
         mode=args.mode,
         seed=args.seed,
         backend=args.backend,
+        backend_options=backend_options,
+        efe=args.efe,
         instance=instance,
         progress=not args.quiet,
     )
@@ -218,6 +239,29 @@ def _run(args) -> int:
         row = table.sel(policy=name)
         print(f"  {name:>8}: {float(row['mean']):7.2f} ± {float(row['sd']):5.2f}  (median {float(row['median']):.2f})")
     return 0
+
+
+def parse_options(pairs) -> dict:
+    """``["num_samples=200", "guide=normal"]`` -> ``{"num_samples": 200, "guide": "normal"}`` (numbers parsed).
+
+    Raises
+    ------
+    ValueError
+        For an item without ``=``.
+    """
+    out = {}
+    for item in pairs:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--backend-option must be KEY=VALUE, got {item!r}")
+        for cast in (int, float):
+            try:
+                value = cast(value)
+                break
+            except ValueError:
+                continue
+        out[key.strip()] = value
+    return out
 
 
 def _instance(spec: str):

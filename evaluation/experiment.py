@@ -1,5 +1,7 @@
 """One call from a scenario to a results Dataset: the path the CLI and notebooks take."""
 
+import dataclasses
+
 from bandits.instance import BanditInstance
 from bandits.policies import parse_policies
 from evaluation.results import to_dataset
@@ -16,6 +18,8 @@ def run_scenario(
     mode: str | None = None,
     seed: int | None = None,
     backend: str | None = None,
+    backend_options: dict | None = None,
+    efe: str | None = None,
     instance: BanditInstance | None = None,
     progress: bool = True,
 ):
@@ -35,6 +39,11 @@ def run_scenario(
     mode : {"label", "model"}, optional
     seed : int, optional
     backend : str, optional
+        ``laplace``, ``laplace-batch``, ``nuts`` or ``vi``.
+    backend_options : dict, optional
+        Options of the back-end (:func:`inference.get_backend`).
+    efe : str, optional
+        The EFE approximation of the ``aif`` policy (:data:`bandits.efe.METHODS`).
     instance : BanditInstance, optional
         Defaults to :func:`bandits.scene.default_instance`, the synthetic
         Cuprite-like scene through the pipeline (built once, then cached).
@@ -46,6 +55,12 @@ def run_scenario(
         policies = spec.make_policies(parse_policies(policies))
     if not policies:
         raise ValueError("no policy given")
+    if efe is not None:
+        from bandits.policies import ActiveInference
+
+        if not any(isinstance(p, ActiveInference) for p in policies.values()):
+            raise ValueError("efe sets the approximation of the aif policy, and no aif policy is run")
+        policies = {n: dataclasses.replace(p, method=efe) if isinstance(p, ActiveInference) else p for n, p in policies.items()}
     config = ExperimentConfig(
         n_runs=spec.n_runs if n_runs is None else n_runs,
         n_steps=spec.n_steps if n_steps is None else n_steps,
@@ -54,6 +69,7 @@ def run_scenario(
         backend=spec.backend if backend is None else backend,
         prior_mean=spec.prior_mean,
         prior_var=spec.prior_var,
+        backend_options=dict(backend_options or {}),
     )
     if instance is None:
         from bandits.scene import default_instance

@@ -11,7 +11,11 @@ Dims (DESIGN.md section 2): ``policy, run, step, arm, outcome``. Variables:
 - ``regret, cumulative_regret`` (policy, run, step): pseudo-regret;
 - ``realized_regret`` (policy, run, step): cumulative oracle reward minus the policy's;
 - ``efe, risk, ambiguity, action_prob`` (policy, run, step, arm): NaN where a
-  policy does not compute them.
+  policy does not compute them;
+- ``backend_<name>`` (policy, run, step): the back-end's diagnostics of each
+  step's update (NUTS ``divergences``, ``accept_prob``, ``leapfrog_steps``;
+  SVI ``elbo_loss``; batch Laplace ``grad_norm``, ``newton_iterations``),
+  NaN for policies that keep no belief.
 
 ``attrs`` hold the config, seed, package versions and the instance provenance
 as JSON strings, so the file stays netCDF-safe.
@@ -71,6 +75,8 @@ def to_dataset(instance, draws, results: dict, preferences, targets, config, ext
         "compile_seconds": ("policy", np.array([results[n].compile_seconds for n in names])),
         "run_seconds": ("policy", np.array([results[n].run_seconds for n in names])),
     }
+    for key in results[names[0]].diagnostics:
+        data[f"backend_{key}"] = (dims3, stack(lambda r: r.diagnostics[key]).astype(float))
     ds = xr.Dataset(
         data,
         coords={

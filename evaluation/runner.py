@@ -12,7 +12,7 @@ can move.
 
 import time
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import jax
@@ -23,7 +23,7 @@ from tqdm.auto import tqdm
 from bandits.environment import EnvironmentArrays, StepDraw, check_mode, draw_experiment
 from bandits.instance import BanditInstance
 from bandits.policies.base import DecisionView, PolicyInfo
-from inference.backend import Backend, get_backend
+from inference.backend import Backend, check_backend, get_backend
 from inference.belief import prior_belief
 
 
@@ -42,6 +42,7 @@ class StepRecord(NamedTuple):
     outcome: jax.Array
     reward: jax.Array
     info: PolicyInfo
+    diagnostics: dict  # the back-end's diagnostics of this step's update (NaN when none)
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,7 @@ class ExperimentConfig:
     backend: str = "laplace"
     prior_mean: float = 0.5
     prior_var: float = 5.0
+    backend_options: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if int(self.n_runs) < 1:
@@ -62,7 +64,19 @@ class ExperimentConfig:
         if int(self.n_steps) < 1:
             raise ValueError(f"steps must be positive, got {self.n_steps}")
         check_mode(self.mode)
-        get_backend(self.backend)
+        check_backend(self.backend)
+
+    def make_backend(self, n_features: int, n_outcomes: int) -> Backend:
+        """The back-end of this experiment; the batch back-ends get room for ``n_steps`` observations per arm."""
+        return get_backend(
+            self.backend,
+            n_features=n_features,
+            n_outcomes=n_outcomes,
+            capacity=int(self.n_steps),
+            prior_mean=self.prior_mean,
+            prior_var=self.prior_var,
+            **self.backend_options,
+        )
 
 
 class PolicyResult(NamedTuple):
@@ -74,6 +88,7 @@ class PolicyResult(NamedTuple):
     info: PolicyInfo
     compile_seconds: float
     run_seconds: float
+    diagnostics: dict  # name -> (run, step) array
 
 
 def chunk_length(n_steps: int, target: int = 10) -> int:
@@ -90,7 +105,7 @@ def make_step(policy, backend: Backend):
         key_select, key_update = jax.random.split(key)
         view = DecisionView(
             contexts=draw.contexts,
-            belief=backend.belief(carry.state),
+            belief=jax.vmap(backend.belief)(carry.state),
             preference=preference,
             target=target,
             counts=carry.counts,
@@ -102,12 +117,16 @@ def make_step(policy, backend: Backend):
         outcome = draw.outcomes[arm]
         reward = (outcome == target).astype(carry.reward_sums.dtype)
         state = carry.state
+        arm_state = jax.tree.map(lambda a: a[arm], state)
+        dtype = carry.reward_sums.dtype
         if policy.uses_belief:
-            arm_state = jax.tree.map(lambda a: a[arm], state)
             new = backend.update(key_update, arm_state, draw.contexts[arm], outcome)
             state = jax.tree.map(lambda a, b: a.at[arm].set(b), state, new)
+            diagnostics = {k: jnp.asarray(v, dtype) for k, v in backend.diagnostics(new).items()}
+        else:
+            diagnostics = {k: jnp.full(jnp.shape(v), jnp.nan, dtype) for k, v in backend.diagnostics(arm_state).items()}
         carry = RunCarry(state, carry.counts.at[arm].add(1), carry.reward_sums.at[arm].add(reward))
-        return carry, StepRecord(arm, outcome, reward, info)
+        return carry, StepRecord(arm, outcome, reward, info, diagnostics)
 
     return step
 
@@ -136,9 +155,9 @@ def simulate_policy(
         return jax.vmap(one_run)(carry, run_keys, chunk_draws)
 
     advance = jax.jit(advance, donate_argnums=0)
-    init_state = backend.init(prior)
+    init_state = jax.vmap(backend.init)(prior)  # one state per arm
     carry = RunCarry(
-        jax.tree.map(lambda a: jnp.broadcast_to(a, (n_runs,) + a.shape), init_state),
+        jax.tree.map(lambda a: jnp.broadcast_to(a, (n_runs,) + jnp.shape(a)), init_state),
         jnp.zeros((n_runs, n_arms), jnp.int32),
         jnp.zeros((n_runs, n_arms), dtype),
     )
@@ -166,7 +185,7 @@ def simulate_policy(
             progress.update(length)
     out = jax.tree.map(lambda *xs: np.concatenate([np.asarray(x) for x in xs], axis=1), *records)
     total = time.perf_counter() - t0
-    return PolicyResult(out.choice, out.outcome, out.reward, out.info, compile_s, total - compile_s)
+    return PolicyResult(out.choice, out.outcome, out.reward, out.info, compile_s, total - compile_s, out.diagnostics)
 
 
 def run_experiment(
@@ -214,7 +233,7 @@ def run_experiment(
         n_arms=instance.n_arms,
         dtype=dtype,
     )
-    backend = get_backend(config.backend)
+    backend = config.make_backend(instance.n_features, instance.n_outcomes)
     prefs_j = jnp.asarray(preferences, dtype)
     results = {}
     bar = tqdm(total=config.n_steps * len(policies), desc="steps", unit="step", disable=not progress)

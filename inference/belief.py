@@ -27,6 +27,27 @@ class GaussianBelief(NamedTuple):
     cov: Array
 
 
+class SampleBelief(NamedTuple):
+    """A belief given by posterior draws of the flattened theta (from NUTS).
+
+    Attributes
+    ----------
+    draws : Array, shape (..., S, D)
+        S equally weighted draws.
+    """
+
+    draws: Array
+
+
+def moment_belief(belief: SampleBelief) -> GaussianBelief:
+    """The Gaussian with the draws' mean and (unbiased) covariance."""
+    draws = belief.draws
+    mean = jnp.mean(draws, axis=-2)
+    centred = draws - mean[..., None, :]
+    cov = jnp.einsum("...si,...sj->...ij", centred, centred) / (draws.shape[-2] - 1)
+    return GaussianBelief(mean, cov)
+
+
 def prior_belief(
     n_features: int,
     n_outcomes: int,

@@ -18,7 +18,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
-from inference.belief import GaussianBelief
+from inference.belief import GaussianBelief, SampleBelief
 from models.layout import augment
 
 
@@ -69,3 +69,25 @@ def project(belief: GaussianBelief, context: Array) -> tuple[LogitGaussian, Arra
     s = 0.5 * (s + s.T)
     m = x_aug @ jnp.reshape(belief.mean, (x_aug.shape[-1], n_out))
     return LogitGaussian(m, s, jnp.linalg.cholesky(s)), cross
+
+
+def logit_draws(belief: SampleBelief, context: Array) -> Array:
+    """Logits ``z_s = x~ @ Theta_s`` of every posterior draw: ``(S, F)``."""
+    x_aug = augment(context)
+    n_out = belief.draws.shape[-1] // x_aug.shape[-1]
+    thetas = jnp.reshape(belief.draws, belief.draws.shape[:-1] + (x_aug.shape[-1], n_out))
+    return jnp.einsum("c,...scf->...sf", x_aug, thetas)
+
+
+def moment_match(draws: Array) -> LogitGaussian:
+    """The Gaussian with the mean and covariance of logit draws ``(S, F)``.
+
+    A jitter of ``1e-10`` times the mean variance keeps the Cholesky factor
+    defined when the draws are nearly degenerate.
+    """
+    mean = jnp.mean(draws, axis=0)
+    centred = draws - mean
+    cov = centred.T @ centred / (draws.shape[0] - 1)
+    jitter = 1e-10 * (jnp.trace(cov) / cov.shape[0] + jnp.finfo(cov.dtype).tiny)
+    cov = cov + jitter * jnp.eye(cov.shape[0], dtype=cov.dtype)
+    return LogitGaussian(mean, cov, jnp.linalg.cholesky(cov))

@@ -5,8 +5,11 @@ context ``x`` are ``z ~ N(m, S)`` (:mod:`inference.logit_space`), so posterior
 draws of the outcome probabilities are ``softmax(z)`` with ``z`` drawn in F
 dimensions, never theta in D.
 
-Functions take one arm's belief (mean (D,), cov (D, D)) and context (C,);
-``jax.vmap`` them over arms.
+Functions take one arm's belief and context (C,); ``jax.vmap`` them over
+arms. A belief is a :class:`~inference.belief.GaussianBelief` (mean (D,), cov
+(D, D)) or a :class:`~inference.belief.SampleBelief` (draws (S, D)); for the
+latter the logits are the draws' logits, and a Gaussian view of them is their
+moment match.
 """
 
 from typing import NamedTuple
@@ -15,29 +18,51 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from inference.belief import GaussianBelief
+from inference.belief import SampleBelief
 from inference.laplace_mode import OutcomeLaplace, solve_all_outcomes
-from inference.logit_space import LogitGaussian, project
+from inference.logit_space import LogitGaussian, logit_draws, moment_match, project
+from inference.outcome_integrals.base import OutcomeIntegrals, OutcomeMoments
 
 
-def logit_gaussian(belief: GaussianBelief, context: Array) -> LogitGaussian:
-    """The Gaussian of the logits at ``context`` (drops the cross-covariance)."""
+def logit_gaussian(belief, context: Array) -> LogitGaussian:
+    """The Gaussian of the logits at ``context``: exact for a Gaussian belief, moment-matched for draws."""
+    if isinstance(belief, SampleBelief):
+        return moment_match(logit_draws(belief, context))
     return project(belief, context)[0]
 
 
-def sample_logits(key: Array, belief: GaussianBelief, context: Array, n_samples: int) -> Array:
-    """``n_samples`` draws of ``z = x~ @ Theta`` under the belief: ``(n_samples, F)``."""
+def sample_logits(key: Array, belief, context: Array, n_samples: int) -> Array:
+    """``n_samples`` draws of ``z = x~ @ Theta`` under the belief: ``(n_samples, F)``.
+
+    For a sample belief the draws are picked uniformly (with replacement) from
+    its posterior draws.
+    """
+    if isinstance(belief, SampleBelief):
+        index = jax.random.randint(key, (n_samples,), 0, belief.draws.shape[-2])
+        return logit_draws(SampleBelief(belief.draws[index]), context)
     logit = logit_gaussian(belief, context)
     eps = jax.random.normal(key, (n_samples, logit.mean.shape[0]), dtype=logit.mean.dtype)
     return logit.mean + eps @ logit.chol.T
 
 
-def sample_outcome_probs(key: Array, belief: GaussianBelief, context: Array, n_samples: int) -> Array:
+def outcome_moments(integrals: OutcomeIntegrals, key: Array, belief, context: Array) -> OutcomeMoments:
+    """``q(o)`` and the ambiguity of one arm under an approximation (:mod:`inference.outcome_integrals`).
+
+    A sample belief goes through the approximation's ``draws`` rule when it has
+    one (Monte Carlo over the posterior draws), else through the Gaussian
+    moment match of its logits.
+    """
+    if isinstance(belief, SampleBelief) and integrals.draws is not None:
+        return integrals.draws(logit_draws(belief, context))
+    return integrals.gaussian(key, logit_gaussian(belief, context))
+
+
+def sample_outcome_probs(key: Array, belief, context: Array, n_samples: int) -> Array:
     """Posterior draws of ``p(o | theta, x)``: ``(n_samples, F)``, rows sum to one."""
     return jax.nn.softmax(sample_logits(key, belief, context, n_samples), axis=-1)
 
 
-def laplace_outcomes(belief: GaussianBelief, context: Array) -> OutcomeLaplace:
+def laplace_outcomes(belief, context: Array) -> OutcomeLaplace:
     """The Laplace approximation for every hypothetical outcome (leading axis F)."""
     return solve_all_outcomes(logit_gaussian(belief, context))
 
@@ -57,7 +82,7 @@ class LaplacePredictive(NamedTuple):
     kl: Array
 
 
-def laplace_predictive(belief: GaussianBelief, context: Array) -> LaplacePredictive:
+def laplace_predictive(belief, context: Array) -> LaplacePredictive:
     """Predictive ``q(o)`` from the Laplace evidence of each outcome, renormalised over o."""
     sol = laplace_outcomes(belief, context)
     log_mass = jax.nn.logsumexp(sol.log_evidence)

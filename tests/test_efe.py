@@ -124,7 +124,7 @@ def test_vectorises_over_arms(rng):
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"method": "unscented"}, "unknown EFE method"),
+        ({"method": "sigma-points"}, "unknown EFE approximation"),
         ({"method": "mc"}, "PRNG key"),
         ({"method": "mc", "key": jax.random.PRNGKey(0), "n_samples": 0}, "n_samples"),
         ({"preference": np.array([0.5, 0.5, 0.1, 0.1, 0.1])}, "sum to 1"),

@@ -128,5 +128,5 @@ def test_bad_policy_names_and_hyperparameters():
         EpsilonGreedy(1.5)
     with pytest.raises(ValueError, match="tau"):
         Boltzmann(0.0)
-    with pytest.raises(ValueError, match="unknown EFE method"):
+    with pytest.raises(ValueError, match="unknown EFE approximation"):
         ActiveInference(method="exact")

@@ -9,7 +9,8 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
-from bandits.efe import METHODS, laplace_efe, mc_efe
+from bandits.efe import METHODS, all_arms_efe
+from inference.outcome_integrals import get_integrals
 from bandits.policies.base import DecisionView, PolicyInfo, sample_arm
 
 
@@ -21,10 +22,11 @@ class ActiveInference:
     ----------
     gamma : float
         Precision of the action distribution (paper: 30).
-    method : {"laplace", "mc"}
-        EFE approximation.
+    method : str
+        EFE approximation, one of :data:`bandits.efe.METHODS`: ``laplace``
+        (the paper's), ``mc``, ``unscented``, ``probit``, ``laplace-bridge``.
     n_samples : int
-        Logit draws per arm when ``method="mc"``.
+        Logit draws per arm when ``method="mc"`` (a sample belief uses its own draws).
     """
 
     gamma: float = 30.0
@@ -34,7 +36,7 @@ class ActiveInference:
 
     def __post_init__(self):
         if self.method not in METHODS:
-            raise ValueError(f"unknown EFE method {self.method!r}; choose one of {', '.join(METHODS)}")
+            raise ValueError(f"unknown EFE approximation {self.method!r}; choose one of {', '.join(METHODS)}")
         if not self.gamma > 0:
             raise ValueError(f"gamma must be positive, got {self.gamma}")
         if self.n_samples <= 0:
@@ -42,11 +44,7 @@ class ActiveInference:
 
     def select(self, key, view: DecisionView):
         key_efe, key_arm = jax.random.split(key)
-        log_pref = jnp.log(view.preference)
-        if self.method == "laplace":
-            efe = jax.vmap(lambda b, x: laplace_efe(b, x, log_pref))(view.belief, view.contexts)
-        else:
-            keys = jax.random.split(key_efe, view.contexts.shape[0])
-            efe = jax.vmap(lambda k, b, x: mc_efe(k, b, x, log_pref, self.n_samples))(keys, view.belief, view.contexts)
+        integrals = get_integrals(self.method, n_samples=self.n_samples)
+        efe = all_arms_efe(integrals, key_efe, view.belief, view.contexts, jnp.log(view.preference))
         probs = jax.nn.softmax(-self.gamma * efe.G)
         return sample_arm(key_arm, probs), PolicyInfo(probs, efe.G, efe.risk, efe.ambiguity)

@@ -1,0 +1,110 @@
+r"""Batch Laplace back-end: MAP and Hessian over the arm's whole history, from the NumPyro program.
+
+After each observation the belief is the Laplace approximation of the full
+posterior ``p(theta | D_k)`` of the arm's history ``D_k``, computed from the
+prior (not by chaining one-observation updates as the online back-end does):
+
+.. math::
+
+    \hat\theta = \arg\min_\theta U(\theta), \qquad
+    U(\theta) = -\log p(\theta) - \sum_{n \in D_k} \log p(o_n \mid \theta, x_n),
+    \qquad \Sigma = \big(\nabla^2 U(\hat\theta)\big)^{-1},
+
+with ``U`` the NumPyro program's potential energy
+(:mod:`inference.model_density`). ``U`` is convex for the softmax arm (a
+log-concave likelihood and a Gaussian prior), so Newton's method with a
+backtracking line search, ``theta <- theta - t H^{-1} grad U`` with
+``t in {1, 1/2, ..., 2^-11}`` the largest that decreases ``U``, converges;
+each solve starts from the previous MAP, so few iterations are needed.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+from jax.scipy.linalg import cho_solve
+
+from inference.backend import Backend
+from inference.belief import GaussianBelief
+from inference.history import History, append, empty_history
+from inference.model_density import FlatModel
+
+_STEPS = 0.5 ** jnp.arange(12.0)
+
+
+class BatchLaplaceState(NamedTuple):
+    """State of one arm: its history, the Laplace belief, and the last solve's diagnostics."""
+
+    history: History
+    mean: Array
+    cov: Array
+    grad_norm: Array
+    n_iter: Array
+
+
+def newton_map(flat: FlatModel, history: History, start: Array, *, tol: float, max_iter: int):
+    """Damped Newton for the MAP of ``U``; returns ``(theta, chol(Hessian), max |grad|, iterations)``."""
+    potential = lambda th: flat.potential(th, history)  # noqa: E731
+    grad_fn, hess_fn = jax.grad(potential), jax.hessian(potential)
+
+    def cond(carry):
+        _, grad, it = carry
+        return (jnp.max(jnp.abs(grad)) > tol) & (it < max_iter)
+
+    def body(carry):
+        theta, grad, it = carry
+        hess = hess_fn(theta)
+        chol = jnp.linalg.cholesky(0.5 * (hess + hess.T))
+        direction = -cho_solve((chol, True), grad)
+        steps = _STEPS.astype(theta.dtype)
+        values = jax.vmap(lambda t: potential(theta + t * direction))(steps)
+        ok = values <= potential(theta) + 1e-4 * steps * jnp.dot(grad, direction)
+        t = jnp.where(jnp.any(ok), steps[jnp.argmax(ok)], steps[-1])
+        new = theta + t * direction
+        return new, grad_fn(new), it + 1
+
+    theta, grad, n_iter = jax.lax.while_loop(cond, body, (start, grad_fn(start), jnp.asarray(0)))
+    hess = hess_fn(theta)
+    return theta, jnp.linalg.cholesky(0.5 * (hess + hess.T)), jnp.max(jnp.abs(grad)), n_iter
+
+
+def batch_laplace(flat: FlatModel, capacity: int, n_features: int, *, tol: float | None = None, max_iter: int = 50) -> Backend:
+    """The batch Laplace back-end over ``flat`` with room for ``capacity`` observations per arm.
+
+    Parameters
+    ----------
+    flat : FlatModel
+        The arm program (:func:`inference.model_density.flat_model`).
+    capacity : int
+        Largest number of observations of one arm.
+    n_features : int
+        Context length C.
+    tol : float, optional
+        Stop Newton when ``max |grad U| < tol`` (1e-9 in float64, 1e-4 in float32).
+    max_iter : int
+        Upper bound on Newton iterations per update.
+    """
+
+    def init(prior: GaussianBelief) -> BatchLaplaceState:
+        hist = empty_history(capacity, n_features, prior.mean.dtype)
+        zero = jnp.zeros((), prior.mean.dtype)
+        return BatchLaplaceState(hist, prior.mean, prior.cov, zero, jnp.zeros((), jnp.int32))
+
+    def update(key, state: BatchLaplaceState, context: Array, outcome: Array) -> BatchLaplaceState:
+        del key
+        hist = append(state.history, context, outcome)
+        dtype = state.mean.dtype
+        tolerance = (1e-9 if jnp.finfo(dtype).bits >= 64 else 1e-4) if tol is None else tol
+        theta, chol, grad_norm, n_iter = newton_map(flat, hist, state.mean, tol=tolerance, max_iter=max_iter)
+        eye = jnp.eye(theta.shape[0], dtype=dtype)
+        cov = cho_solve((chol, True), eye)
+        return BatchLaplaceState(hist, theta, 0.5 * (cov + cov.T), grad_norm, n_iter.astype(jnp.int32))
+
+    def belief(state: BatchLaplaceState) -> GaussianBelief:
+        return GaussianBelief(state.mean, state.cov)
+
+    def diagnostics(state: BatchLaplaceState) -> dict:
+        return {"grad_norm": state.grad_norm, "newton_iterations": state.n_iter}
+
+    return Backend(init, update, belief, diagnostics)

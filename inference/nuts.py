@@ -1,0 +1,129 @@
+r"""NUTS back-end: posterior draws over the arm's whole history, warm-started step to step.
+
+After each observation NumPyro's NUTS (Hoffman and Gelman 2014, with
+NumPyro's multinomial sampling and dual-averaging step-size and diagonal mass
+adaptation) samples ``p(theta | D_k) ∝ exp(-U(theta))``, ``U`` the NumPyro
+program's potential energy on the arm's fixed-capacity history
+(:mod:`inference.model_density`). The functional kernel
+(``numpyro.infer.hmc.hmc``) runs inside one ``lax.scan``, so the back-end
+jits, vmaps over runs and compiles once per experiment.
+
+Warm start: each update begins at the last draw of the previous one, with its
+adapted step size and inverse mass matrix, and runs ``num_warmup`` adaptation
+steps then ``num_samples`` kept draws. The belief is a
+:class:`~inference.belief.SampleBelief` of those draws. Divergent transitions
+are counted, not raised: the runner records them per step.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+from numpyro.infer.hmc import hmc
+
+from inference.backend import Backend
+from inference.belief import GaussianBelief, SampleBelief
+from inference.history import History, append, empty_history
+from inference.model_density import FlatModel
+
+
+class NutsState(NamedTuple):
+    """State of one arm: history, draws, and the sampler's warm start."""
+
+    history: History
+    draws: Array  # (S, D)
+    position: Array  # (D,)
+    step_size: Array  # ()
+    inverse_mass: Array  # (D,)
+    divergences: Array  # () in the last update's kept draws
+    accept_prob: Array  # () mean over the kept draws
+    num_steps: Array  # () mean leapfrog steps per draw
+
+
+def run_nuts(flat: FlatModel, key: Array, history: History, position, step_size, inverse_mass, *,
+             num_warmup: int, num_samples: int, max_tree_depth: int, target_accept_prob: float = 0.8):
+    """Run NUTS on ``history`` from ``position``; return the kept states' fields and the adapted sampler."""
+
+    def potential_fn_gen(contexts, outcomes, mask, count):
+        return lambda theta: flat.potential(theta, History(contexts, outcomes, mask, count))
+
+    init_kernel, sample_kernel = hmc(potential_fn_gen=potential_fn_gen, algo="NUTS")
+    args = tuple(history)
+    state = init_kernel(
+        position,
+        num_warmup,
+        step_size=step_size,
+        inverse_mass_matrix=inverse_mass,
+        adapt_step_size=True,
+        adapt_mass_matrix=True,
+        dense_mass=False,
+        target_accept_prob=target_accept_prob,
+        max_tree_depth=max_tree_depth,
+        model_args=args,
+        rng_key=key,
+    )
+
+    def step(s, _):
+        s = sample_kernel(s, model_args=args)
+        return s, (s.z, s.diverging, s.accept_prob, s.num_steps)
+
+    state, _ = jax.lax.scan(step, state, None, length=num_warmup)
+    adapted_step, adapted_mass = state.adapt_state.step_size, state.adapt_state.inverse_mass_matrix
+    state, (draws, diverging, accept, steps) = jax.lax.scan(step, state, None, length=num_samples)
+    return draws, diverging, accept, steps, adapted_step, adapted_mass
+
+
+def nuts(flat: FlatModel, capacity: int, n_features: int, *, num_warmup: int = 50, num_samples: int = 100,
+         max_tree_depth: int = 6, initial_step_size: float = 0.1) -> Backend:
+    """The NUTS back-end over ``flat`` with room for ``capacity`` observations per arm.
+
+    Parameters
+    ----------
+    flat : FlatModel
+    capacity, n_features : int
+        Largest history of one arm; context length C.
+    num_warmup, num_samples : int
+        Adaptation steps and kept draws per update.
+    max_tree_depth : int
+        At most ``2^max_tree_depth`` leapfrog steps per draw (vmapped runs wait for the longest).
+    initial_step_size : float
+        Step size of the first update (adapted from then on).
+
+    Raises
+    ------
+    ValueError
+        If a count is not positive.
+    """
+    if min(num_warmup, num_samples, max_tree_depth) < 1:
+        raise ValueError("num_warmup, num_samples and max_tree_depth must be positive")
+
+    def init(prior: GaussianBelief) -> NutsState:
+        dtype = prior.mean.dtype
+        # The prior's draws stand in until the first observation (the belief is the prior).
+        draws = prior.mean + jax.random.normal(jax.random.PRNGKey(0), (num_samples, prior.mean.shape[0]), dtype) @ jnp.linalg.cholesky(prior.cov).T
+        zero = jnp.zeros((), dtype)
+        return NutsState(
+            empty_history(capacity, n_features, dtype), draws, prior.mean, jnp.asarray(initial_step_size, dtype),
+            jnp.diag(prior.cov), zero, zero, zero,
+        )
+
+    def update(key, state: NutsState, context: Array, outcome: Array) -> NutsState:
+        hist = append(state.history, context, outcome)
+        draws, diverging, accept, steps, step_size, mass = run_nuts(
+            flat, key, hist, state.position, state.step_size, state.inverse_mass,
+            num_warmup=num_warmup, num_samples=num_samples, max_tree_depth=max_tree_depth,
+        )
+        dtype = state.position.dtype
+        return NutsState(
+            hist, draws, draws[-1], step_size.astype(dtype), mass.astype(dtype),
+            jnp.sum(diverging).astype(dtype), jnp.mean(accept).astype(dtype), jnp.mean(steps).astype(dtype),
+        )
+
+    def belief(state: NutsState) -> SampleBelief:
+        return SampleBelief(state.draws)
+
+    def diagnostics(state: NutsState) -> dict:
+        return {"divergences": state.divergences, "accept_prob": state.accept_prob, "leapfrog_steps": state.num_steps}
+
+    return Backend(init, update, belief, diagnostics)

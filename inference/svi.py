@@ -1,0 +1,138 @@
+r"""Variational back-end: NumPyro SVI with an autoguide, warm-started from the previous guide.
+
+After each observation the guide ``q_phi(theta)`` is fitted to the arm's
+whole history by stochastic gradient ascent on the ELBO,
+
+.. math::
+
+    \mathcal{L}(\phi) = \mathbb{E}_{q_\phi}\big[\log p(\theta, o_{1:n} \mid x_{1:n}) - \log q_\phi(\theta)\big],
+
+(NumPyro ``SVI`` with ``Trace_ELBO(num_particles)`` and optax Adam), starting
+from the previous update's parameters (the first from the prior). The
+program's log joint is the NumPyro model on the fixed-capacity history
+(:mod:`inference.model_density`). Guides:
+
+- ``"multivariate"``: ``AutoMultivariateNormal`` (full covariance, the default);
+- ``"normal"``: ``AutoNormal`` (mean field);
+- ``"lowrank"``: ``AutoLowRankMultivariateNormal`` (diagonal plus rank ``rank``).
+
+The belief is the guide's Gaussian. The guide is created inside the traced
+update, as NumPyro autoguides cache the values they are traced with.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from jax import Array
+from numpyro.infer import SVI, Trace_ELBO
+from numpyro.infer.autoguide import AutoLowRankMultivariateNormal, AutoMultivariateNormal, AutoNormal
+from numpyro.optim import optax_to_numpyro
+
+from inference.backend import Backend
+from inference.belief import GaussianBelief
+from inference.history import History, append, empty_history
+from inference.model_density import FlatModel
+
+GUIDES = ("multivariate", "normal", "lowrank")
+
+
+class SviState(NamedTuple):
+    """State of one arm: history, guide parameters, last ELBO loss."""
+
+    history: History
+    params: dict
+    loss: Array
+
+
+def _make_guide(kind: str, model, rank: int):
+    if kind == "multivariate":
+        return AutoMultivariateNormal(model)
+    if kind == "normal":
+        return AutoNormal(model)
+    return AutoLowRankMultivariateNormal(model, rank=rank)
+
+
+def prior_params(kind: str, flat: FlatModel, prior: GaussianBelief, rank: int) -> dict:
+    """Guide parameters that make the guide equal to the prior (lowrank: its diagonal)."""
+    sd = jnp.sqrt(jnp.diag(prior.cov))
+    if kind == "multivariate":
+        return {"auto_loc": prior.mean, "auto_scale_tril": jnp.linalg.cholesky(prior.cov)}
+    if kind == "lowrank":
+        factor = jnp.zeros((prior.mean.shape[0], rank), prior.mean.dtype)
+        return {"auto_loc": prior.mean, "auto_cov_factor": factor, "auto_scale": sd}
+    loc, scale = flat.unravel(prior.mean)[flat.latent], flat.unravel(sd)[flat.latent]
+    return {f"{flat.latent}_auto_loc": loc, f"{flat.latent}_auto_scale": scale}
+
+
+def guide_gaussian(kind: str, flat: FlatModel, params: dict) -> GaussianBelief:
+    """The guide's Gaussian over the flat latent."""
+    if kind == "multivariate":
+        tril = params["auto_scale_tril"]
+        return GaussianBelief(params["auto_loc"], tril @ tril.T)
+    if kind == "lowrank":
+        w, d = params["auto_cov_factor"], params["auto_scale"]
+        return GaussianBelief(params["auto_loc"], w @ w.T + jnp.diag(d**2))
+    loc = jnp.ravel(params[f"{flat.latent}_auto_loc"])
+    scale = jnp.ravel(params[f"{flat.latent}_auto_scale"])
+    return GaussianBelief(loc, jnp.diag(scale**2))
+
+
+def fit_guide(flat: FlatModel, kind: str, key: Array, history: History, params: dict, *, num_steps: int,
+              num_particles: int, learning_rate: float, rank: int = 4):
+    """``num_steps`` SVI steps on ``history`` from ``params``; returns the new parameters and the losses."""
+    guide = _make_guide(kind, flat.model, rank)
+    svi = SVI(flat.model, guide, optax_to_numpyro(optax.adam(learning_rate)), Trace_ELBO(num_particles=num_particles))
+    args, kwargs = (history.contexts, history.outcomes), {"mask": history.mask}
+    state = svi.init(key, *args, init_params=params, **kwargs)
+    state, losses = jax.lax.scan(lambda s, _: svi.update(s, *args, **kwargs), state, None, length=num_steps)
+    return svi.get_params(state), losses
+
+
+def svi(flat: FlatModel, capacity: int, n_features: int, *, guide: str = "multivariate", num_steps: int = 100,
+        num_particles: int = 4, learning_rate: float = 0.02, rank: int = 4) -> Backend:
+    """The SVI back-end over ``flat`` with room for ``capacity`` observations per arm.
+
+    Parameters
+    ----------
+    flat : FlatModel
+    capacity, n_features : int
+    guide : {"multivariate", "normal", "lowrank"}
+    num_steps : int
+        Adam steps per update (warm-started).
+    num_particles : int
+        ELBO particles per step.
+    learning_rate : float
+    rank : int
+        Rank of the low-rank guide.
+
+    Raises
+    ------
+    ValueError
+        For an unknown guide or a count that is not positive.
+    """
+    if guide not in GUIDES:
+        raise ValueError(f"unknown guide {guide!r}; choose one of {', '.join(GUIDES)}")
+    if min(num_steps, num_particles, rank) < 1 or not learning_rate > 0:
+        raise ValueError("num_steps, num_particles, rank and learning_rate must be positive")
+
+    def init(prior: GaussianBelief) -> SviState:
+        dtype = prior.mean.dtype
+        params = prior_params(guide, flat, prior, rank)
+        return SviState(empty_history(capacity, n_features, dtype), params, jnp.zeros((), dtype))
+
+    def update(key, state: SviState, context: Array, outcome: Array) -> SviState:
+        hist = append(state.history, context, outcome)
+        params, losses = fit_guide(flat, guide, key, hist, state.params, num_steps=num_steps,
+                                   num_particles=num_particles, learning_rate=learning_rate, rank=rank)
+        params = jax.tree.map(lambda new, old: new.astype(old.dtype), params, state.params)
+        return SviState(hist, params, jnp.mean(losses[-10:]).astype(state.loss.dtype))
+
+    def belief(state: SviState) -> GaussianBelief:
+        return guide_gaussian(guide, flat, state.params)
+
+    def diagnostics(state: SviState) -> dict:
+        return {"elbo_loss": state.loss}
+
+    return Backend(init, update, belief, diagnostics)
