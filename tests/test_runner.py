@@ -144,3 +144,26 @@ def test_float32_experiment_runs_end_to_end(tmp_path):
     assert ds["psi"].dtype == np.float32
     assert np.all(np.isfinite(ds["efe"].sel(policy="aif")))
     assert np.all(ds["regret"].values >= 0)
+
+
+@pytest.mark.parametrize("backend", ["laplace-batch", "nuts", "vi"])
+def test_every_backend_runs_in_the_runner_with_its_diagnostics(small, backend):
+    """AIF (under every EFE approximation across the back-ends) and TS on the batch back-ends: finite, recorded."""
+    options = {"nuts": {"num_warmup": 10, "num_samples": 20}, "vi": {"num_steps": 20}}.get(backend, {})
+    efe = {"laplace-batch": "probit", "nuts": "mc", "vi": "laplace-bridge"}[backend]
+    ds = run_scenario(
+        "stationary", policies="aif,ts,ucb", n_runs=2, n_steps=6, instance=small, progress=False,
+        backend=backend, backend_options=options, efe=efe,
+    )
+    assert np.all(np.isfinite(ds["efe"].sel(policy="aif").values))
+    diag = [v for v in ds.data_vars if v.startswith("backend_")]
+    assert diag, "no back-end diagnostics recorded"
+    assert np.all(np.isfinite(ds[diag[0]].sel(policy=["aif", "ts"]).values))
+    assert np.all(np.isnan(ds[diag[0]].sel(policy="ucb").values))  # ucb keeps no belief
+    assert json.loads(ds.attrs["config"])["backend"] == backend
+    assert f"method='{efe}'" in json.loads(ds.attrs["policy_params"])["aif"]
+
+
+def test_efe_without_an_aif_policy_is_an_error(small):
+    with pytest.raises(ValueError, match="no aif policy"):
+        run_scenario("stationary", policies="ts", n_runs=1, n_steps=2, instance=small, progress=False, efe="mc")

@@ -5,9 +5,12 @@ Gibbs 1997; Lu, Ie and Sha 2020) scales each logit by its own variance,
 
 .. math::
 
-    q(o) \propto \exp\!\Big( m_o \big/ \sqrt{1 + \tfrac{\pi}{8} S_{oo}} \Big),
+    q(o) \propto \exp\!\Big( m_{c,o} \big/ \sqrt{1 + \tfrac{\pi}{8} (S_c)_{oo}} \Big),
 
-exact for ``F = 2`` in the probit limit and ignoring the correlations of the logits.
+ignoring the correlations of the logits. It is applied to the sum-zero
+logits ``m_c = P m``, ``S_c = P S P`` (``P = I - 1 1^T / F``): softmax does
+not see a shift common to all logits, whose variance stays at the prior's
+however much is observed, and would otherwise flatten ``q``.
 
 Ambiguity (the stated rule): the second-order (delta-method) expansion of
 the expected entropy around the mean logit,
@@ -39,7 +42,9 @@ def probit() -> OutcomeIntegrals:
 
     def gaussian(key: Array, logit: LogitGaussian) -> OutcomeMoments:
         del key
-        m, s = logit.mean, logit.cov
+        n_out = logit.mean.shape[0]
+        proj = jnp.eye(n_out, dtype=logit.mean.dtype) - 1.0 / n_out
+        m, s = proj @ logit.mean, proj @ logit.cov @ proj
         q = jax.nn.softmax(m / jnp.sqrt(1.0 + jnp.pi / 8.0 * jnp.diag(s)))
         hessian = jax.hessian(_softmax_entropy)(m)
         ambiguity = _softmax_entropy(m) + 0.5 * jnp.sum(hessian * s)

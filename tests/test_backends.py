@@ -1,0 +1,220 @@
+"""Every back-end against references: the library's Laplace, and a long NUTS run checked by ArviZ.
+
+The problem is small (C = 2, F = 3, D = 9, 25 observations) so that a long
+NUTS reference (4 chains x 2000 draws) takes seconds. Errors of the mean are
+in units of the reference posterior sd; covariance errors are relative
+Frobenius norms; KL is ``KL(N_ref || N_approx)`` between Gaussians.
+"""
+
+import arviz as az
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from numpyro.infer import MCMC, NUTS, SVI, Trace_ELBO
+from numpyro.infer.autoguide import AutoLaplaceApproximation
+
+from bandits import Agent
+from inference import get_backend, laplace_update, prior_belief
+from inference.belief import SampleBelief
+from inference.history import append, empty_history
+from inference.model_density import flat_model
+from inference.svi import fit_guide, guide_gaussian, prior_params
+from models import softmax_arm
+
+C, F, N = 2, 3, 25
+SIZES = dict(n_features=C, n_outcomes=F, capacity=32)
+
+
+def _softmax(z):
+    e = np.exp(z - z.max(-1, keepdims=True))
+    return e / e.sum(-1, keepdims=True)
+
+
+@pytest.fixture(scope="module")
+def data():
+    rng = np.random.default_rng(7)
+    theta = rng.normal(0.0, 1.5, size=(C + 1, F))
+    xs = rng.normal(size=(N, C))
+    os_ = np.array([rng.choice(F, p=_softmax(np.r_[x, 1] @ theta)) for x in xs])
+    return jnp.asarray(xs), jnp.asarray(os_, jnp.int32)
+
+
+@pytest.fixture(scope="module")
+def reference(data):
+    """Long NUTS run of the NumPyro program; returns (mean, cov, ArviZ DataTree)."""
+    xs, os_ = data
+    mcmc = MCMC(NUTS(softmax_arm), num_warmup=1000, num_samples=2000, num_chains=4, chain_method="vectorized", progress_bar=False)
+    mcmc.run(jax.random.PRNGKey(0), xs, os_, n_outcomes=F, extra_fields=("diverging",))
+    tree = az.from_numpyro(mcmc)
+    draws = np.asarray(mcmc.get_samples()["theta"]).reshape(-1, (C + 1) * F)
+    return draws.mean(0), np.cov(draws.T), tree
+
+
+def _errors(mean, cov, ref_mean, ref_cov):
+    sd = np.sqrt(np.diag(ref_cov))
+    mean_err = np.max(np.abs(np.asarray(mean) - ref_mean) / sd)
+    cov_err = np.linalg.norm(np.asarray(cov) - ref_cov) / np.linalg.norm(ref_cov)
+    cov = np.asarray(cov)
+    inv = np.linalg.inv(cov)
+    diff = np.asarray(mean) - ref_mean
+    kl = 0.5 * (np.trace(inv @ ref_cov) + diff @ inv @ diff - len(diff) + np.linalg.slogdet(cov)[1] - np.linalg.slogdet(ref_cov)[1])
+    return mean_err, cov_err, kl
+
+
+def _run_backend(name, data, **options):
+    xs, os_ = data
+    backend = get_backend(name, **SIZES, **options)
+    state = backend.init(prior_belief(C, F))
+    update = jax.jit(backend.update)
+    for i in range(N):
+        state = update(jax.random.PRNGKey(i), state, xs[i], os_[i])
+    return backend, state
+
+
+def test_reference_nuts_has_converged(reference):
+    """ArviZ: r_hat < 1.01 and bulk ESS > 1000 for every coordinate; no divergence."""
+    _, _, tree = reference
+    rhat = az.rhat(tree)["theta"].values
+    ess = az.ess(tree, method="bulk")["theta"].values
+    assert np.max(rhat) < 1.01, np.max(rhat)
+    assert np.min(ess) > 1000, np.min(ess)
+    assert int(tree["sample_stats"]["diverging"].sum()) == 0
+
+
+def test_batch_laplace_matches_numpyro_autolaplace(data):
+    """The batch Laplace equals NumPyro's AutoLaplaceApproximation (the library's answer) on the same data."""
+    xs, os_ = data
+    backend, state = _run_backend("laplace-batch", data)
+    guide = AutoLaplaceApproximation(softmax_arm)
+    svi = SVI(softmax_arm, guide, __import__("numpyro").optim.Adam(0.05), Trace_ELBO())
+    result = svi.run(jax.random.PRNGKey(0), 4000, xs, os_, n_outcomes=F, progress_bar=False)
+    posterior = guide.get_posterior(result.params)
+    # AutoLaplace's mode comes from Adam; its Hessian is taken at that point, so compare within Adam's precision.
+    np.testing.assert_allclose(state.mean, posterior.mean, atol=2e-3)
+    np.testing.assert_allclose(state.cov, posterior.covariance_matrix, rtol=2e-2, atol=2e-3)
+    assert float(state.grad_norm) < 1e-9
+
+
+def test_batch_laplace_after_one_observation_is_the_online_laplace(data):
+    """With one observation both compute the same Laplace approximation of the same posterior."""
+    xs, os_ = data
+    backend = get_backend("laplace-batch", **SIZES)
+    state = backend.update(None, backend.init(prior_belief(C, F)), xs[0], os_[0])
+    online = laplace_update(prior_belief(C, F), xs[0], int(os_[0]))
+    np.testing.assert_allclose(state.mean, online.mean, atol=1e-9)
+    np.testing.assert_allclose(state.cov, online.cov, atol=1e-9)
+
+
+#: back-end -> budgets (mean error in ref sd, relative covariance error, KL) against the long NUTS run.
+#: Measured: laplace 0.38, 0.054, 1.43; laplace-batch 0.23, 0.048, 0.45; nuts (400 draws per update)
+#: 0.155, 0.174, 0.140; vi (multivariate guide, 100 warm-started steps per update) 0.060, 0.109, 0.206.
+#: Budgets are about 1.3 times those (1.5 for the stochastic nuts and vi).
+BUDGETS = {
+    "laplace": (0.5, 0.08, 1.8),
+    "laplace-batch": (0.3, 0.07, 0.6),
+    "nuts": (0.25, 0.26, 0.21),
+    "vi": (0.1, 0.16, 0.31),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BUDGETS))
+def test_backend_posterior_against_long_nuts(name, data, reference, record_property):
+    """Each back-end after the 25 updates of the experiment loop, against the reference posterior."""
+    ref_mean, ref_cov, _ = reference
+    options = {"num_samples": 400} if name == "nuts" else {}
+    backend, state = _run_backend(name, data, **options)
+    belief = backend.belief(state)
+    if isinstance(belief, SampleBelief):
+        draws = np.asarray(belief.draws)
+        mean, cov = draws.mean(0), np.cov(draws.T)
+    else:
+        mean, cov = belief.mean, belief.cov
+    errors = _errors(mean, cov, ref_mean, ref_cov)
+    for key, value in zip(("mean_error_sd", "cov_error", "kl"), errors):
+        record_property(key, float(value))
+    print(name, errors)
+    for value, budget, what in zip(errors, BUDGETS[name], ("mean error", "cov error", "KL")):
+        assert value <= budget, f"{name}: {what} {value:.3f} > {budget}"
+
+
+def test_batch_laplace_is_closer_to_nuts_than_the_chained_online_laplace(data, reference):
+    """Re-solving from the prior beats chaining one-observation Laplace steps (KL to the reference)."""
+    ref_mean, ref_cov, _ = reference
+    kls = {}
+    for name in ("laplace", "laplace-batch"):
+        backend, state = _run_backend(name, data)
+        belief = backend.belief(state)
+        kls[name] = _errors(belief.mean, belief.cov, ref_mean, ref_cov)[2]
+    assert kls["laplace-batch"] < 0.5 * kls["laplace"], kls
+
+
+@pytest.mark.parametrize("guide", ["normal", "lowrank"])
+def test_other_guides_fit_and_the_mean_field_one_is_narrower(guide, data, reference):
+    """AutoNormal and AutoLowRankMultivariateNormal run from the prior; the mean-field variances come out smaller."""
+    ref_mean, ref_cov, _ = reference
+    backend, state = _run_backend("vi", data, guide=guide)
+    belief = backend.belief(state)
+    mean_err, _, _ = _errors(belief.mean, belief.cov, ref_mean, ref_cov)
+    assert mean_err < 0.3, mean_err
+    if guide == "normal":
+        assert np.median(np.diag(belief.cov) / np.diag(ref_cov)) < 1.0
+
+
+def test_nuts_divergences_are_recorded_not_raised(data):
+    """A step size far too large with no adaptation time gives divergences, counted in the diagnostics."""
+    xs, os_ = data
+    backend = get_backend("nuts", **SIZES, num_warmup=1, num_samples=20, initial_step_size=50.0, max_tree_depth=2)
+    state = jax.jit(backend.update)(jax.random.PRNGKey(0), backend.init(prior_belief(C, F)), xs[0], os_[0])
+    diag = backend.diagnostics(state)
+    assert float(diag["divergences"]) > 0
+    assert np.all(np.isfinite(np.asarray(backend.belief(state).draws)))
+
+
+def test_svi_prior_params_reproduce_the_prior():
+    prior = prior_belief(C, F)
+    flat = flat_model(softmax_arm, {"n_outcomes": F}, (C + 1, F))
+    for guide in ("multivariate", "normal", "lowrank"):
+        belief = guide_gaussian(guide, flat, prior_params(guide, flat, prior, rank=2))
+        np.testing.assert_allclose(belief.mean, prior.mean)
+        np.testing.assert_allclose(belief.cov, prior.cov, atol=1e-12)
+
+
+def test_history_buffer_masks_and_stops_at_capacity():
+    hist = empty_history(2, C)
+    for i in range(3):
+        hist = append(hist, jnp.full(C, float(i)), i)
+    assert int(hist.count) == 2 and bool(hist.mask.all())
+    np.testing.assert_array_equal(hist.outcomes, [0, 1])
+
+
+def test_bad_backend_input_is_a_clear_error():
+    with pytest.raises(ValueError, match="unknown back-end 'hmc'"):
+        get_backend("hmc")
+    with pytest.raises(ValueError, match="needs n_features, n_outcomes and capacity"):
+        get_backend("nuts")
+    with pytest.raises(ValueError, match="bad option for back-end 'vi'"):
+        get_backend("vi", **SIZES, step_size=0.1)
+    with pytest.raises(ValueError, match="unknown guide"):
+        get_backend("vi", **SIZES, guide="flow")
+    with pytest.raises(ValueError, match="takes no options"):
+        get_backend("laplace", num_samples=3)
+
+
+@pytest.mark.parametrize("backend", ["laplace-batch", "nuts", "vi"])
+def test_agent_with_a_batch_backend_decides_saves_and_loads(backend, tmp_path, data):
+    xs, os_ = data
+    options = {"num_warmup": 10, "num_samples": 20} if backend == "nuts" else {"num_steps": 20} if backend == "vi" else {}
+    agent = Agent(2, C, ["a", "b", "c"], policy="aif", preference="b", backend=backend, capacity=3, backend_options=options)
+    contexts = np.stack([np.asarray(xs[0]), np.asarray(xs[1])])
+    for i in range(3):
+        arm = agent.decide(jax.random.PRNGKey(i), contexts)
+        assert 0 <= arm < 2 and np.all(np.isfinite(np.asarray(agent.last_info.efe)))
+        agent.observe(0, contexts[0], int(os_[i]), key=jax.random.PRNGKey(10 + i))
+    with pytest.raises(ValueError, match="capacity"):
+        agent.observe(0, contexts[0], 1)
+    agent.save(tmp_path / "agent.nc")
+    back = Agent.load(tmp_path / "agent.nc")
+    for a, b in zip(jax.tree.leaves(agent.state), jax.tree.leaves(back.state)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert back.backend_name == backend and back.capacity == 3
