@@ -125,6 +125,29 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--naive", default="tests/naive_reference.py", help="the naive reference module (default: tests/naive_reference.py)")
     bench.add_argument("--out", default="results/bench.json", help="JSON to write (default: results/bench.json)")
 
+    efe = sub.add_parser(
+        "analyze-efe", help="how the back-end and EFE approximation change EFE, decisions and regret",
+        description="Takes decision states along real AIF trajectories, computes every back-end's belief on the same "
+        "histories, evaluates the EFE of every arm under every approximation, and compares it with a reference "
+        "(Monte Carlo over long NUTS draws, checked by ArviZ r_hat and ESS): relative EFE error, rank agreement of "
+        "the arms, agreement of the chosen arm, KL between the action distributions, and the regret when each pair "
+        "drives the agent. Writes OUT/efe_analysis.nc (dims state, arm, backend, approximation), OUT/summary.md "
+        "and the figures.",
+    )
+    efe.add_argument("--out", default="results/efe", help="folder to write (default: results/efe)")
+    efe.add_argument("--scenario", default="dynamic", help="scenario of the trajectories and regret runs (default: dynamic)")
+    efe.add_argument("--instance", default="cuprite", help="cuprite (default), gaussian, or an instance file")
+    efe.add_argument("--runs", type=int, default=2, help="trajectories (default: 2)")
+    efe.add_argument("--state-steps", default="5,20,50", help="steps at which states are taken (default: 5,20,50)")
+    efe.add_argument("--backends", default="laplace,laplace-batch,nuts,vi", help="back-ends to compare (default: all four)")
+    efe.add_argument("--approximations", default="laplace,mc,unscented,probit,laplace-bridge", help="EFE approximations (default: all five)")
+    efe.add_argument("--reference-draws", type=int, default=500, help="reference NUTS draws per chain, 2 chains (default: 500)")
+    efe.add_argument("--regret-runs", type=int, default=10, help="runs of the experiment each pair drives, 0 to skip (default: 10)")
+    efe.add_argument("--regret-steps", type=int, default=40, help="steps of that experiment (default: 40)")
+    efe.add_argument("--seed", type=int, default=0, help="PRNG seed (default: 0)")
+    efe.add_argument("--quick", action="store_true", help="small sizes everywhere, for a smoke test (a few minutes: one compilation per pair dominates)")
+    efe.add_argument("--quiet", action="store_true", help="no progress bar")
+
     report = sub.add_parser(
         "report", help="write REPORT.md: the paper's figures, the regret table and the paper's claims beside ours",
         description="Reads stationary.nc and dynamic.nc (and trials.nc when present) from RESULTS, writes the figures "
@@ -331,6 +354,41 @@ def _combine(args) -> int:
     return 0
 
 
+def _analyze_efe(args) -> int:
+    from pathlib import Path
+
+    from evaluation.efe_analysis import AnalysisConfig, analyze_efe, summary_markdown, summary_table
+    from evaluation.efe_plots import plot_all
+    from evaluation.results import write_netcdf
+
+    def names(text):
+        return tuple(s.strip() for s in text.split(",") if s.strip())
+
+    try:
+        steps = tuple(int(s) for s in names(args.state_steps))
+    except ValueError:
+        raise ValueError(f"--state-steps must be comma-separated integers, got {args.state_steps!r}") from None
+    sizes = dict(n_runs=args.runs, state_steps=steps, reference_draws=args.reference_draws,
+                 regret_runs=args.regret_runs, regret_steps=args.regret_steps)
+    if args.quick:
+        sizes = dict(n_runs=1, state_steps=(3, 10), reference_draws=200, reference_warmup=150, regret_runs=2, regret_steps=6,
+                     backend_options={"nuts": {"num_warmup": 50, "num_samples": 100}, "vi": {"num_steps": 200}},
+                     runner_options={"nuts": {"num_warmup": 10, "num_samples": 20}, "vi": {"num_steps": 20}})
+    config = AnalysisConfig(scenario=args.scenario, backends=names(args.backends), approximations=names(args.approximations),
+                            seed=args.seed, **sizes)
+    t0 = time.perf_counter()
+    instance = _instance(args.instance)
+    ds = analyze_efe(instance, config, progress=not args.quiet)
+    out = Path(args.out)
+    path = write_netcdf(ds, out / "efe_analysis.nc")
+    figures = plot_all(ds, out)
+    table = summary_table(ds).to_dataframe()
+    (out / "summary.md").write_text(summary_markdown(ds))
+    print(f"wrote {path}, {out / 'summary.md'} and {len(figures)} figures ({time.perf_counter() - t0:.1f} s)")
+    print(table.round(3).to_string())
+    return 0
+
+
 def _bench(args) -> int:
     import json
     from pathlib import Path
@@ -443,7 +501,7 @@ def main(argv=None) -> int:
     try:
         return {"run": _run, "plot": _plot, "scene": _scene, "instance": _instance_command,
                 "trials": _trials, "report": _report, "sweep": _sweep, "combine": _combine,
-                "bench": _bench}[args.command](args)
+                "bench": _bench, "analyze-efe": _analyze_efe}[args.command](args)
     except (ValueError, OSError) as err:
         print(f"aif-cmab {args.command}: error: {err}", file=sys.stderr)
         return 2

@@ -133,7 +133,8 @@ def claims(stationary: xr.Dataset, dynamic: xr.Dataset) -> list[dict]:
     return out
 
 
-def _table(rows, header):
+def markdown_table(rows, header) -> str:
+    """A Markdown table of ``rows`` (sequences of cells) under ``header``."""
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
     return "\n".join(lines)
@@ -191,11 +192,11 @@ def write_report(results_dir, out=None, *, instance_ds=None, instance_figures: s
             rows.append([scen, str(name), f"{float(row['mean']):.2f}", f"{float(row['sd']):.2f}", f"{float(row['median']):.2f}"])
         rows.append([scen, "(random sites)", f"{rnd[0]:.2f}", f"{rnd[1]:.2f}", ""])
     runs = {scen: (ds.sizes["run"], ds.sizes["step"]) for scen, ds in data.items()}
-    lines += [_table(rows, ["scenario", "policy", "mean", "sd", "median"]), "",
+    lines += [markdown_table(rows, ["scenario", "policy", "mean", "sd", "median"]), "",
               "Runs x steps: " + ", ".join(f"{s} {r} x {t}" for s, (r, t) in runs.items()) + ".", ""]
     lines += ["## The paper's claims", ""]
     found = claims(data["stationary"], data["dynamic"])
-    lines += [_table([[c["claim"], c["verdict"], c["measured"]] for c in found], ["claim", "here", "measured"]), ""]
+    lines += [markdown_table([[c["claim"], c["verdict"], c["measured"]] for c in found], ["claim", "here", "measured"]), ""]
     for c in found:
         if c["why"]:
             lines += [f"- **{c['claim']}** ({c['verdict']}): {c['why']}"]
@@ -251,7 +252,7 @@ def write_report(results_dir, out=None, *, instance_ds=None, instance_figures: s
                 text = f"{float(cell['mean']):.2f} ± {float(cell['se']):.2f}" + ("*" if bool(cell["is_paper"]) else "")
                 row.append(f"**{text}**" if best else text)
             rows.append(row)
-        lines += [_table(rows, ["setting", *[str(s) for s in trials["scenario"].values]]), ""]
+        lines += [markdown_table(rows, ["setting", *[str(s) for s in trials["scenario"].values]]), ""]
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(lines) + "\n")
     return out

@@ -1,0 +1,390 @@
+"""How the approximation choice changes EFE, decisions and regret: the analysis behind ``aif-cmab analyze-efe``.
+
+1. **States.** The AIF agent (online Laplace, the paper's) runs real
+   trajectories of a scenario; at chosen steps the state is each arm's history
+   so far, the contexts the sites show and the preference.
+2. **Beliefs.** Every back-end computes its belief from the same histories:
+   the online Laplace replays its updates; the batch back-ends condition on the
+   whole history from the prior in one update (their definition; NUTS and SVI
+   get the analysis options, longer than the runner's warm-started ones).
+3. **Reference.** A long NUTS run per (state, arm) from the prior
+   (``reference_chains`` chains, checked by ArviZ ``rhat`` and ``ess``); the
+   reference EFE is Monte Carlo over its draws, with its standard error.
+4. **EFE.** Every (back-end, approximation) pair evaluates every arm of every
+   state: a Dataset with dims ``(state, arm, backend, approximation)``.
+5. **Metrics** against the reference: relative EFE error, Spearman rank
+   agreement of the arms, agreement of the chosen arm (argmin G),
+   ``KL(q_ref(a) || q(a))`` between the action distributions
+   ``q(a) = softmax(-gamma G)``, and the final regret when the pair drives
+   the agent (a short experiment per pair on the same draws).
+"""
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+
+import arviz as az
+import jax
+import jax.numpy as jnp
+import numpy as np
+import xarray as xr
+from scipy.stats import spearmanr
+from tqdm.auto import tqdm
+from typing import NamedTuple
+
+from bandits.efe import METHODS, all_arms_efe
+from bandits.policies import ActiveInference
+from inference.backend import BATCH_BACKENDS, check_backend, get_backend
+from inference.belief import GaussianBelief, SampleBelief, prior_belief
+from inference.history import History
+from inference.laplace import online_laplace
+from inference.model_density import flat_model
+from inference.nuts import run_nuts
+from inference.outcome_integrals import get_integrals, moments_from_draws
+from inference.predictive import logit_draws
+from models import softmax_arm
+
+#: Options of the batch back-ends when they refit a state from the prior.
+ANALYSIS_OPTIONS = {"nuts": {"num_warmup": 200, "num_samples": 200}, "vi": {"num_steps": 1000}}
+
+
+@dataclass(frozen=True)
+class AnalysisConfig:
+    """Sizes of the analysis (JSON-safe).
+
+    Attributes
+    ----------
+    scenario : scenario of the trajectories and of the regret runs.
+    n_runs : trajectories; each gives one state per step of ``state_steps``.
+    state_steps : steps at which the states are taken (decisions made so far).
+    backends, approximations : the pairs compared.
+    gamma : precision of ``q(a) = softmax(-gamma G)``.
+    n_samples : draws of the ``mc`` approximation.
+    reference_chains, reference_warmup, reference_draws : the reference NUTS.
+    regret_runs, regret_steps : the experiment each pair drives (0 runs: skip).
+    seed : PRNG seed.
+    backend_options : back-end -> options for the refits (default :data:`ANALYSIS_OPTIONS`).
+    runner_options : back-end -> options in the regret runs (the runner's defaults when empty).
+    """
+
+    scenario: str = "dynamic"
+    n_runs: int = 2
+    state_steps: tuple = (5, 20, 50)
+    backends: tuple = ("laplace", "laplace-batch", "nuts", "vi")
+    approximations: tuple = METHODS
+    gamma: float = 30.0
+    n_samples: int = 1024
+    reference_chains: int = 2
+    reference_warmup: int = 300
+    reference_draws: int = 500
+    regret_runs: int = 10
+    regret_steps: int = 40
+    seed: int = 0
+    backend_options: dict = field(default_factory=lambda: dict(ANALYSIS_OPTIONS))
+    runner_options: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        for name in self.backends:
+            check_backend(name)
+        for name in self.approximations:
+            get_integrals(name)
+        if not self.backends or not self.approximations:
+            raise ValueError("need at least one back-end and one approximation")
+        if int(self.n_runs) < 1 or not self.state_steps or min(self.state_steps) < 1:
+            raise ValueError("need n_runs >= 1 and state steps >= 1 (a state after at least one decision)")
+        if min(self.reference_chains, self.reference_warmup, self.reference_draws) < 1:
+            raise ValueError("the reference NUTS needs positive chains, warmup and draws")
+        if self.reference_chains < 2:
+            raise ValueError("the reference needs >= 2 chains for r_hat")
+        if self.regret_runs < 0 or self.regret_steps < 1:
+            raise ValueError("regret_runs must be >= 0 and regret_steps >= 1")
+
+
+class States(NamedTuple):
+    """Decision states taken along trajectories (leading axis: state)."""
+
+    histories: History  # fields (S, K, N, ...)
+    contexts: np.ndarray  # (S, K, C)
+    preference: np.ndarray  # (S, F)
+    run: np.ndarray  # (S,)
+    step: np.ndarray  # (S,)
+
+
+def collect_states(instance, scenario, config: AnalysisConfig) -> States:
+    """Run AIF (online Laplace) on ``scenario`` and cut the trajectories at ``config.state_steps``."""
+    from evaluation.runner import ExperimentConfig, run_experiment
+
+    n_steps = max(config.state_steps) + 1
+    preferences, targets = scenario.schedule(instance, n_steps)
+    exp = ExperimentConfig(n_runs=config.n_runs, n_steps=n_steps, mode=scenario.mode, seed=config.seed,
+                           prior_mean=scenario.prior_mean, prior_var=scenario.prior_var)
+    draws, results = run_experiment(instance, {"aif": ActiveInference(config.gamma)}, preferences, targets, exp, progress=False)
+    choice, observed = results["aif"].choice, results["aif"].outcome
+    contexts_all = np.asarray(draws.contexts)  # (R, T, K, C)
+    n_arms, n_features = contexts_all.shape[2:]
+    cap = max(config.state_steps)
+    rows = [(r, t) for r in range(config.n_runs) for t in config.state_steps]
+    ctx = np.zeros((len(rows), n_arms, cap, n_features))
+    out = np.zeros((len(rows), n_arms, cap), np.int32)
+    mask = np.zeros((len(rows), n_arms, cap), bool)
+    for i, (r, t) in enumerate(rows):
+        for k in range(n_arms):
+            past = np.flatnonzero(choice[r, :t] == k)
+            ctx[i, k, : len(past)] = contexts_all[r, past, k]
+            out[i, k, : len(past)] = observed[r, past]
+            mask[i, k, : len(past)] = True
+    history = History(jnp.asarray(ctx), jnp.asarray(out), jnp.asarray(mask), jnp.asarray(mask.sum(-1), jnp.int32))
+    return States(
+        history,
+        np.stack([contexts_all[r, t] for r, t in rows]),
+        np.stack([preferences[t] for _, t in rows]),
+        np.array([r for r, _ in rows]),
+        np.array([t for _, t in rows]),
+    )
+
+
+def _map_states(fn, histories: History, key):
+    """``fn(key, history_of_one_arm)`` vmapped over (state, arm)."""
+    n_states, n_arms = histories.count.shape
+    keys = jax.random.split(key, n_states * n_arms).reshape(n_states, n_arms, -1)
+    return jax.jit(jax.vmap(jax.vmap(fn)))(keys, histories)
+
+
+def fit_beliefs(name: str, histories: History, prior: GaussianBelief, key, options: dict | None = None):
+    """Belief of back-end ``name`` on every (state, arm) history (stacked over state, arm)."""
+    cap, n_features = histories.contexts.shape[-2:]
+    n_outcomes = prior.mean.shape[-1] // (n_features + 1)
+    if name == "laplace":
+        backend = online_laplace()
+
+        def fn(k, hist):
+            def step(state, row):
+                x, o, m = row
+                new = backend.update(k, state, x, o)
+                return jax.tree.map(lambda a, b: jnp.where(m, a, b), new, state), None
+
+            state, _ = jax.lax.scan(step, backend.init(prior), (hist.contexts, hist.outcomes, hist.mask))
+            return backend.belief(state)
+
+        return _map_states(fn, histories, key)
+    backend = get_backend(name, n_features=n_features, n_outcomes=n_outcomes, capacity=cap, **(options or {}))
+
+    def fn(k, hist):
+        start = backend.init(prior)
+        last = jnp.maximum(hist.count - 1, 0)
+        previous = History(hist.contexts, hist.outcomes, hist.mask & (jnp.arange(cap) < last), last)
+        new = backend.update(k, start._replace(history=previous), hist.contexts[last], hist.outcomes[last])
+        state = jax.tree.map(lambda a, b: jnp.where(hist.count > 0, a, b), new, start)
+        return backend.belief(state)
+
+    return _map_states(fn, histories, key)
+
+
+def reference_draws(histories: History, prior: GaussianBelief, key, config: AnalysisConfig, prior_mean=0.5, prior_var=5.0):
+    """Long NUTS draws per (state, arm): ``(S, K, chains, draws, D)``."""
+    n_features = histories.contexts.shape[-1]
+    n_outcomes = prior.mean.shape[-1] // (n_features + 1)
+    flat = flat_model(softmax_arm, {"n_outcomes": n_outcomes, "prior_mean": prior_mean, "prior_var": prior_var},
+                      (n_features + 1, n_outcomes))
+
+    def chain(k, hist):
+        k_init, k_run = jax.random.split(k)
+        start = prior.mean + jnp.sqrt(jnp.diag(prior.cov)) * jax.random.normal(k_init, prior.mean.shape, prior.mean.dtype)
+        return run_nuts(flat, k_run, hist, start, jnp.asarray(0.1, prior.mean.dtype), jnp.diag(prior.cov),
+                        num_warmup=config.reference_warmup, num_samples=config.reference_draws, max_tree_depth=6)[0]
+
+    def fn(k, hist):
+        return jax.vmap(chain, in_axes=(0, None))(jax.random.split(k, config.reference_chains), hist)
+
+    return _map_states(fn, histories, key)
+
+
+def _reference_efe(draws, contexts, log_pref):
+    """MC EFE over the reference draws, with the standard error of G (per-draw terms, iid approximation)."""
+
+    def arm(d, x, lp):
+        z = logit_draws(SampleBelief(d), x)
+        m = moments_from_draws(z)
+        p = jax.nn.softmax(z, axis=-1)
+        phi = p @ (jnp.log(m.q) - lp) - jnp.sum(jax.scipy.special.xlogy(p, p), axis=-1)
+        return jnp.mean(phi), jnp.std(phi) / jnp.sqrt(phi.shape[0]), m.q
+
+    flat = draws.reshape(draws.shape[:2] + (-1, draws.shape[-1]))
+    return jax.jit(jax.vmap(jax.vmap(arm, in_axes=(0, 0, None))))(flat, contexts, log_pref)
+
+
+def action_kl(g_ref: np.ndarray, g: np.ndarray, gamma: float) -> np.ndarray:
+    """``KL(softmax(-gamma G_ref) || softmax(-gamma G))`` over the last axis (arms)."""
+    lp = jax.nn.log_softmax(-gamma * jnp.asarray(g_ref), axis=-1)
+    lq = jax.nn.log_softmax(-gamma * jnp.asarray(g), axis=-1)
+    return np.asarray(jnp.sum(jnp.exp(lp) * (lp - lq), axis=-1))
+
+
+def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress: bool = True) -> xr.Dataset:
+    """Run the whole analysis (see module docstring) and return its Dataset."""
+    from evaluation.experiment import run_scenario
+    from evaluation.results import package_versions
+    from evaluation.scenarios import get_scenario
+
+    spec = get_scenario(config.scenario)
+    key = jax.random.PRNGKey(config.seed)
+    key_fit, key_ref, key_efe = jax.random.split(key, 3)
+    timings = {}
+    t0 = time.perf_counter()
+    states = collect_states(instance, spec, config)
+    timings["trajectories"] = time.perf_counter() - t0
+    dtype = states.histories.contexts.dtype
+    prior = prior_belief(instance.n_features, instance.n_outcomes, prior_mean=spec.prior_mean, prior_var=spec.prior_var, dtype=dtype)
+    log_pref = jnp.log(jnp.asarray(states.preference, dtype))
+    contexts = jnp.asarray(states.contexts, dtype)
+    n_states, n_arms = states.contexts.shape[:2]
+    bar = tqdm(total=1 + len(config.backends) * (1 + (config.regret_runs > 0) * len(config.approximations)),
+               desc="analyze-efe", disable=not progress)
+
+    t0 = time.perf_counter()
+    bar.set_postfix_str("reference NUTS")
+    ref = np.asarray(reference_draws(states.histories, prior, key_ref, config, spec.prior_mean, spec.prior_var))
+    tree = az.from_dict({"posterior": {"theta": np.moveaxis(ref, (2, 3), (0, 1))}}, dims={"theta": ["state", "arm", "coef"]})
+    rhat = az.rhat(tree)["theta"].max("coef").values
+    ess = az.ess(tree, method="bulk")["theta"].min("coef").values
+    g_ref, g_ref_se, q_ref = (np.asarray(a) for a in _reference_efe(jnp.asarray(ref), contexts, log_pref))
+    timings["reference"] = time.perf_counter() - t0
+    bar.update(1)
+
+    shape = (n_states, n_arms, len(config.backends), len(config.approximations))
+    out = {k: np.full(shape, np.nan) for k in ("G", "risk", "ambiguity")}
+    out["q"] = np.full(shape + (instance.n_outcomes,), np.nan)
+    for i, name in enumerate(config.backends):
+        bar.set_postfix_str(f"beliefs {name}")
+        t0 = time.perf_counter()
+        beliefs = fit_beliefs(name, states.histories, prior, jax.random.fold_in(key_fit, i),
+                              config.backend_options.get(name, {}) if name in BATCH_BACKENDS else None)
+        for j, approx in enumerate(config.approximations):
+            integrals = get_integrals(approx, n_samples=config.n_samples)
+            fn = jax.jit(jax.vmap(lambda k, b, x, lp: all_arms_efe(integrals, k, b, x, lp)))
+            keys = jax.random.split(jax.random.fold_in(key_efe, j), n_states)
+            efe = fn(keys, beliefs, contexts, log_pref)
+            for var in ("G", "risk", "ambiguity", "q"):
+                out[var][:, :, i, j] = np.asarray(getattr(efe, var))
+        timings[f"beliefs_{name}"] = time.perf_counter() - t0
+        bar.update(1)
+
+    rel = (out["G"] - g_ref[..., None, None]) / np.abs(g_ref)[..., None, None]
+    chosen_ref = np.argmin(g_ref, axis=1)
+    agree = np.argmin(out["G"], axis=1) == chosen_ref[:, None, None]
+    rank = np.full((n_states,) + shape[2:], np.nan)
+    for s in range(n_states):
+        for i in range(shape[2]):
+            for j in range(shape[3]):
+                rank[s, i, j] = spearmanr(out["G"][s, :, i, j], g_ref[s]).statistic
+    kl = action_kl(np.moveaxis(g_ref[..., None, None] * np.ones(shape), 1, -1), np.moveaxis(out["G"], 1, -1), config.gamma)
+
+    regret = np.full(shape[2:] + (max(config.regret_runs, 1),), np.nan)
+    regret_seconds = np.full(shape[2:], np.nan)
+    if config.regret_runs > 0:
+        for i, name in enumerate(config.backends):
+            for j, approx in enumerate(config.approximations):
+                bar.set_postfix_str(f"regret {name}/{approx}")
+                ds = run_scenario(
+                    spec, policies={"aif": ActiveInference(config.gamma, method=approx, n_samples=config.n_samples)},
+                    n_runs=config.regret_runs, n_steps=config.regret_steps, seed=config.seed, backend=name,
+                    backend_options=config.runner_options.get(name, {}), instance=instance, progress=False,
+                )
+                regret[i, j] = ds["cumulative_regret"].isel(step=-1).sel(policy="aif").values
+                regret_seconds[i, j] = float(ds["run_seconds"].sel(policy="aif") + ds["compile_seconds"].sel(policy="aif"))
+                bar.update(1)
+    bar.close()
+
+    dims4 = ("state", "arm", "backend", "approximation")
+    ds = xr.Dataset(
+        {
+            "G": (dims4, out["G"]),
+            "risk": (dims4, out["risk"]),
+            "ambiguity": (dims4, out["ambiguity"]),
+            "q": (dims4 + ("outcome",), out["q"]),
+            "relative_error": (dims4, rel),
+            "G_ref": (("state", "arm"), g_ref),
+            "G_ref_se": (("state", "arm"), g_ref_se),
+            "q_ref": (("state", "arm", "outcome"), q_ref),
+            "reference_rhat": (("state", "arm"), rhat),
+            "reference_ess_bulk": (("state", "arm"), ess),
+            "n_obs": (("state", "arm"), np.asarray(states.histories.count)),
+            "preference": (("state", "outcome"), states.preference),
+            "choice_agreement": (("state", "backend", "approximation"), agree.astype(float)),
+            "rank_agreement": (("state", "backend", "approximation"), rank),
+            "action_kl": (("state", "backend", "approximation"), kl),
+            "final_regret": (("backend", "approximation", "regret_run"), regret),
+            "regret_seconds": (("backend", "approximation"), regret_seconds),
+        },
+        coords={
+            "state": np.arange(n_states),
+            "run": ("state", states.run),
+            "step": ("state", states.step),
+            "arm": list(instance.site_names),
+            "backend": list(config.backends),
+            "approximation": list(config.approximations),
+            "outcome": list(instance.label_names),
+            "regret_run": np.arange(regret.shape[-1]),
+        },
+    )
+    ds["relative_error"].attrs["long_name"] = "(G - G_ref) / |G_ref|, G_ref: MC over long NUTS draws"
+    ds["action_kl"].attrs["long_name"] = "KL(softmax(-gamma G_ref) || softmax(-gamma G)) over arms"
+    ds.attrs.update({
+        "title": "aif-cmab EFE approximation analysis",
+        "config": json.dumps(asdict(config)),
+        "timings": json.dumps(timings),
+        "versions": json.dumps(package_versions()),
+        "instance_provenance": json.dumps(instance.provenance),
+    })
+    return ds
+
+
+def summary_table(ds: xr.Dataset) -> xr.Dataset:
+    """Per (backend, approximation): mean |relative EFE error|, rank and choice agreement, mean action KL, regret."""
+    regret = ds["final_regret"]
+    n = regret.count("regret_run")
+    return xr.Dataset({
+        "abs_relative_error": np.abs(ds["relative_error"]).mean(("state", "arm")),
+        "rank_agreement": ds["rank_agreement"].mean("state"),
+        "choice_agreement": ds["choice_agreement"].mean("state"),
+        "action_kl": ds["action_kl"].mean("state"),
+        "final_regret": regret.mean("regret_run"),
+        "final_regret_se": regret.std("regret_run", ddof=1) / np.sqrt(n.where(n > 1)),
+        "regret_seconds": ds["regret_seconds"],
+    })
+
+
+def error_tree(ds: xr.Dataset) -> xr.DataTree:
+    """The relative EFE errors as an ArviZ DataTree: every (state, arm) is a draw of the error distribution."""
+    rel = ds["relative_error"].stack(sample=("state", "arm")).transpose("backend", "approximation", "sample").values
+    data = {
+        approx: np.moveaxis(rel[:, j], 0, -1)[None]  # (chain=1, draw, backend)
+        for j, approx in enumerate(ds["approximation"].values)
+    }
+    return az.from_dict({"posterior": data}, dims={a: ["backend"] for a in data}, coords={"backend": list(ds["backend"].values)})
+
+
+def summary_markdown(ds: xr.Dataset) -> str:
+    """The summary table as Markdown, with the reference's convergence and the sizes."""
+    from evaluation.report import markdown_table
+
+    table = summary_table(ds)
+    rows = []
+    for b in ds["backend"].values:
+        for a in ds["approximation"].values:
+            r = table.sel(backend=b, approximation=a)
+            rows.append([b, a] + [f"{float(r[v]):.3f}" for v in ("abs_relative_error", "rank_agreement", "choice_agreement", "action_kl")]
+                        + [f"{float(r['final_regret']):.2f} ± {float(r['final_regret_se']):.2f}", f"{float(r['regret_seconds']):.1f}"])
+    config = json.loads(ds.attrs["config"])
+    return "\n".join([
+        f"# EFE approximation analysis: {ds.sizes['state']} states x {ds.sizes['arm']} arms, scenario {config['scenario']}",
+        "",
+        f"Reference: Monte Carlo over {config['reference_chains']} x {config['reference_draws']} NUTS draws per (state, arm); "
+        f"max r_hat {float(ds['reference_rhat'].max()):.3f}, min bulk ESS {float(ds['reference_ess_bulk'].min()):.0f}, "
+        f"median standard error of G_ref {float(ds['G_ref_se'].median()):.4f}.",
+        f"Regret: {config['regret_runs']} runs x {config['regret_steps']} steps per pair, the same draws for every pair.",
+        "",
+        markdown_table(rows, ["back-end", "approximation", "mean abs rel. EFE error", "rank agreement",
+                              "choice agreement", "KL q(a)", "final regret", "regret run s"]),
+        "",
+    ])

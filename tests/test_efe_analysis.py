@@ -1,0 +1,103 @@
+"""The EFE approximation analysis: its dataset, metrics recomputed by hand, the batch refit, netCDF and ArviZ."""
+
+import jax
+import numpy as np
+import pytest
+import xarray as xr
+
+from bandits import synthetic_instance
+from evaluation.efe_analysis import AnalysisConfig, analyze_efe, collect_states, error_tree, fit_beliefs, summary_markdown
+from evaluation.efe_plots import plot_all
+from evaluation.results import write_netcdf
+from evaluation.scenarios import get_scenario
+from inference import get_backend, prior_belief
+
+CONFIG = AnalysisConfig(
+    n_runs=1, state_steps=(3, 8), backends=("laplace", "laplace-batch", "nuts"), approximations=("laplace", "mc"),
+    reference_warmup=150, reference_draws=300, regret_runs=2, regret_steps=4,
+    backend_options={"nuts": {"num_warmup": 100, "num_samples": 300}},
+    runner_options={"nuts": {"num_warmup": 10, "num_samples": 20}},
+)
+
+
+@pytest.fixture(scope="module")
+def small():
+    return synthetic_instance(5, n_arms=3, n_features=2, n_pixels=40)
+
+
+@pytest.fixture(scope="module")
+def analysis(small):
+    return analyze_efe(small, CONFIG, progress=False)
+
+
+def test_dataset_dims_and_reference_convergence(analysis):
+    ds = analysis
+    assert ds["G"].dims == ("state", "arm", "backend", "approximation")
+    assert dict(ds.sizes)["state"] == 2 and list(ds["backend"].values) == ["laplace", "laplace-batch", "nuts"]
+    assert np.all(np.isfinite(ds["G"].values)) and np.all(np.isfinite(ds["G_ref"].values))
+    assert float(ds["reference_rhat"].max()) < 1.1
+    assert np.all(np.isfinite(ds["final_regret"].values))
+
+
+def test_metrics_recomputed_in_numpy(analysis):
+    """Relative error, chosen-arm agreement and the KL of softmax(-gamma G) from the stored G, by hand."""
+    ds = analysis
+    g, ref = ds["G"].values, ds["G_ref"].values[..., None, None]
+    np.testing.assert_allclose(ds["relative_error"].values, (g - ref) / np.abs(ref), rtol=1e-12)
+    agree = np.argmin(g, axis=1) == np.argmin(ds["G_ref"].values, axis=1)[:, None, None]
+    np.testing.assert_array_equal(ds["choice_agreement"].values, agree.astype(float))
+    gamma = CONFIG.gamma
+
+    def log_softmax(x):
+        x = x - x.max(-1, keepdims=True)
+        return x - np.log(np.exp(x).sum(-1, keepdims=True))
+
+    lp = log_softmax(-gamma * ds["G_ref"].values)[:, None, None, :]
+    lq = log_softmax(-gamma * np.moveaxis(g, 1, -1))
+    np.testing.assert_allclose(ds["action_kl"].values, np.sum(np.exp(lp) * (lp - lq), -1), rtol=1e-8, atol=1e-12)
+
+
+def test_nuts_with_mc_is_near_the_reference_and_laplace_overestimates(analysis):
+    """Same posterior, same estimator as the reference: error near MC noise; the Laplace G is far above (DESIGN.md 3)."""
+    err = np.abs(analysis["relative_error"]).mean(("state", "arm"))
+    assert float(err.sel(backend="nuts", approximation="mc")) < 0.15
+    laplace = analysis["relative_error"].sel(backend="laplace", approximation="laplace")
+    assert float(laplace.mean()) > 0.1  # measured 0.158: above the reference on average
+    assert float(np.abs(laplace).mean()) > 2 * float(err.sel(backend="nuts", approximation="mc"))
+
+
+def test_batch_refit_equals_the_sequential_batch_laplace(small):
+    """One update on the whole history from the prior = the runner's update after update (the MAP does not depend on the path)."""
+    states = collect_states(small, get_scenario("dynamic"), CONFIG)
+    prior = prior_belief(small.n_features, small.n_outcomes)
+    beliefs = fit_beliefs("laplace-batch", states.histories, prior, jax.random.PRNGKey(0))
+    s, k = 1, int(np.argmax(np.asarray(states.histories.count[1])))
+    n = int(states.histories.count[s, k])
+    backend = get_backend("laplace-batch", n_features=small.n_features, n_outcomes=small.n_outcomes, capacity=8)
+    state = backend.init(prior)
+    for i in range(n):
+        state = backend.update(None, state, states.histories.contexts[s, k, i], states.histories.outcomes[s, k, i])
+    np.testing.assert_allclose(beliefs.mean[s, k], state.mean, atol=1e-8)
+    np.testing.assert_allclose(beliefs.cov[s, k], state.cov, atol=1e-8)
+
+
+def test_netcdf_arviz_figures_and_summary(analysis, tmp_path):
+    path = write_netcdf(analysis, tmp_path / "efe.nc")
+    with xr.open_dataset(path, engine="netcdf4") as back:
+        np.testing.assert_allclose(back["G"].values, analysis["G"].values)
+    tree = error_tree(analysis)
+    assert tree["posterior"]["mc"].dims == ("chain", "draw", "backend")
+    assert tree["posterior"].sizes["draw"] == analysis.sizes["state"] * analysis.sizes["arm"]
+    for fig in plot_all(analysis, tmp_path):
+        assert fig.stat().st_size > 10_000
+    text = summary_markdown(analysis)
+    assert "| nuts | mc |" in text and "r_hat" in text
+
+
+def test_bad_analysis_config():
+    with pytest.raises(ValueError, match="unknown back-end"):
+        AnalysisConfig(backends=("hmc",))
+    with pytest.raises(ValueError, match="unknown EFE approximation"):
+        AnalysisConfig(approximations=("exact",))
+    with pytest.raises(ValueError, match="2 chains"):
+        AnalysisConfig(reference_chains=1)
