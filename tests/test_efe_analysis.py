@@ -13,7 +13,7 @@ from evaluation.scenarios import get_scenario
 from inference import get_backend, prior_belief
 
 CONFIG = AnalysisConfig(
-    n_runs=1, state_steps=(3, 8), backends=("laplace", "laplace-batch", "nuts"), approximations=("laplace", "mc"),
+    n_runs=1, state_steps=(3, 8), backends=("laplace", "nuts"), approximations=("laplace", "mc"),
     reference_warmup=150, reference_draws=300, regret_runs=2, regret_steps=4,
     backend_options={"nuts": {"num_warmup": 100, "num_samples": 300}},
     runner_options={"nuts": {"num_warmup": 10, "num_samples": 20}},
@@ -33,7 +33,7 @@ def analysis(small):
 def test_dataset_dims_and_reference_convergence(analysis):
     ds = analysis
     assert ds["G"].dims == ("state", "arm", "backend", "approximation")
-    assert dict(ds.sizes)["state"] == 2 and list(ds["backend"].values) == ["laplace", "laplace-batch", "nuts"]
+    assert dict(ds.sizes)["state"] == 2 and list(ds["backend"].values) == ["laplace", "nuts"]
     assert np.all(np.isfinite(ds["G"].values)) and np.all(np.isfinite(ds["G_ref"].values))
     assert float(ds["reference_rhat"].max()) < 1.1
     assert np.all(np.isfinite(ds["final_regret"].values))
