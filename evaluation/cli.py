@@ -410,9 +410,8 @@ def _report(args) -> int:
     from pathlib import Path
 
     from bandits.scene import open_instance_dataset
-    from evaluation.report import write_report
-
     from bandits.scene.default import instance_path
+    from evaluation.report import write_report
 
     instance_ds = None if args.instance == "none" else open_instance_dataset(instance_path(args.instance, progress=True))
     figures = args.instance_figures or str(Path(args.results) / "instance")

@@ -22,6 +22,7 @@
 import json
 import time
 from dataclasses import asdict, dataclass, field
+from typing import NamedTuple
 
 import arviz as az
 import jax
@@ -30,7 +31,6 @@ import numpy as np
 import xarray as xr
 from scipy.stats import spearmanr
 from tqdm.auto import tqdm
-from typing import NamedTuple
 
 from bandits.efe import METHODS, all_arms_efe
 from bandits.policies import ActiveInference

@@ -10,7 +10,6 @@ vector, flattened row-major as in :mod:`models.layout`.
 
 from typing import Callable, NamedTuple
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 from jax.flatten_util import ravel_pytree
@@ -52,7 +51,3 @@ def flat_model(model: Callable, model_kwargs: dict, latent_shape: tuple[int, ...
     flat, unravel = ravel_pytree({latent: jnp.zeros(latent_shape, dtype)})
     return FlatModel(bound, latent, unravel, int(flat.shape[0]))
 
-
-def value_and_grad_potential(flat: FlatModel) -> Callable:
-    """``(theta, history) -> (U, dU/dtheta)``."""
-    return jax.value_and_grad(flat.potential)

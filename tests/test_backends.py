@@ -19,7 +19,7 @@ from inference import get_backend, laplace_update, prior_belief
 from inference.belief import SampleBelief
 from inference.history import append, empty_history
 from inference.model_density import flat_model
-from inference.svi import fit_guide, guide_gaussian, prior_params
+from inference.svi import guide_gaussian, prior_params
 from models import softmax_arm
 
 C, F, N = 2, 3, 25

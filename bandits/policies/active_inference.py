@@ -10,8 +10,8 @@ import jax
 import jax.numpy as jnp
 
 from bandits.efe import METHODS, all_arms_efe
-from inference.outcome_integrals import get_integrals
 from bandits.policies.base import DecisionView, PolicyInfo, sample_arm
+from inference.outcome_integrals import get_integrals
 
 
 @dataclass(frozen=True)
