@@ -11,7 +11,10 @@
    (``reference_chains`` chains, checked by ArviZ ``rhat`` and ``ess``); the
    reference EFE is Monte Carlo over its draws, with its standard error.
 4. **EFE.** Every (back-end, approximation) pair evaluates every arm of every
-   state: a Dataset with dims ``(state, arm, backend, approximation)``.
+   state: a Dataset with dims ``(state, arm, backend, approximation)``. The
+   states themselves are stored too (``history_context``,
+   ``history_observed``, ``history_mask``, ``context``), so any other
+   back-end or approximation can be evaluated on them later.
 5. **Metrics** against the reference: relative EFE error, Spearman rank
    agreement of the arms, agreement of the chosen arm (argmin G),
    ``KL(q_ref(a) || q(a))`` between the action distributions
@@ -309,6 +312,10 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
             "reference_rhat": (("state", "arm"), rhat),
             "reference_ess_bulk": (("state", "arm"), ess),
             "n_obs": (("state", "arm"), np.asarray(states.histories.count)),
+            "history_context": (("state", "arm", "row", "feature"), np.asarray(states.histories.contexts)),
+            "history_observed": (("state", "arm", "row"), np.asarray(states.histories.outcomes)),
+            "history_mask": (("state", "arm", "row"), np.asarray(states.histories.mask).astype(np.int8)),
+            "context": (("state", "arm", "feature"), np.asarray(states.contexts)),
             "preference": (("state", "outcome"), states.preference),
             "choice_agreement": (("state", "backend", "approximation"), agree.astype(float)),
             "rank_agreement": (("state", "backend", "approximation"), rank),
@@ -327,6 +334,7 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
             "regret_run": np.arange(regret.shape[-1]),
         },
     )
+    ds["history_observed"].attrs["long_name"] = "labels seen at the arm before the state (rows with history_mask 1)"
     ds["relative_error"].attrs["long_name"] = "(G - G_ref) / |G_ref|, G_ref: MC over long NUTS draws"
     ds["action_kl"].attrs["long_name"] = "KL(softmax(-gamma G_ref) || softmax(-gamma G)) over arms"
     ds.attrs.update({

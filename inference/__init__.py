@@ -1,12 +1,16 @@
 """Beliefs, inference back-ends and the predictive interface.
 
 The online Laplace update and every Laplace quantity of the paper are computed
-in logit space with F x F matrices (DESIGN.md section 3).
+in logit space with F x F matrices (DESIGN.md section 3). The batch back-ends
+(``laplace-batch``, ``nuts``, ``vi``) condition on each arm's whole history
+through the NumPyro program's log density. The EFE approximations of the
+outcome integrals are in :mod:`inference.outcome_integrals`.
 """
 
 from models import _config  # noqa: F401  (float64 by default)
-from inference.backend import Backend, available_backends, get_backend
-from inference.belief import GaussianBelief, prior_belief
+from inference.backend import BACKENDS, Backend, available_backends, check_backend, get_backend
+from inference.belief import GaussianBelief, SampleBelief, moment_belief, prior_belief
+from inference.history import History, empty_history
 from inference.laplace import laplace_update, online_laplace
 from inference.laplace_mode import OutcomeLaplace, solve_all_outcomes, solve_outcome
 from inference.logit_space import LogitGaussian, cross_covariance, project
@@ -15,13 +19,21 @@ from inference.predictive import (
     laplace_outcomes,
     laplace_predictive,
     logit_gaussian,
+    outcome_moments,
     sample_logits,
     sample_outcome_probs,
 )
 
 __all__ = [
+    "BACKENDS",
     "Backend",
     "GaussianBelief",
+    "History",
+    "SampleBelief",
+    "check_backend",
+    "empty_history",
+    "moment_belief",
+    "outcome_moments",
     "LaplacePredictive",
     "LogitGaussian",
     "OutcomeLaplace",
