@@ -17,6 +17,18 @@ def test_help_explains_every_command():
         assert flag in out.stdout
 
 
+def test_run_with_a_batch_backend_and_an_efe_approximation(tmp_path, capsys):
+    nc = tmp_path / "r.nc"
+    argv = ["run", "--runs", "2", "--steps", "4", "--policies", "aif", "--instance", "gaussian", "--backend", "laplace-batch",
+            "--backend-option", "max_iter=30", "--efe", "unscented", "--out", str(nc), "--quiet"]
+    assert main(argv) == 0
+    ds = xr.open_dataset(nc)
+    assert "backend_newton_iterations" in ds and "unscented" in ds.attrs["policy_params"]
+    out = subprocess.run([sys.executable, "-m", "evaluation.cli", "analyze-efe", "--help"], capture_output=True, text=True, check=True)
+    for flag in ("--backends", "--approximations", "--state-steps", "--regret-runs", "--quick"):
+        assert flag in out.stdout
+
+
 def test_run_then_plot(tmp_path, capsys):
     nc = tmp_path / "r.nc"
     assert main(["run", "--scenario", "dynamic", "--runs", "2", "--steps", "6", "--policies", "ucb,oracle", "--instance", "gaussian", "--out", str(nc), "--quiet"]) == 0
@@ -36,6 +48,11 @@ def test_run_then_plot(tmp_path, capsys):
         (["run", "--runs", "0"], "--runs must be positive"),
         (["run", "--steps", "-1"], "--steps must be positive"),
         (["run", "--backend", "hmc"], "unknown back-end 'hmc'"),
+        (["run", "--efe", "exact"], "unknown EFE approximation 'exact'"),
+        (["run", "--backend-option", "num_samples"], "KEY=VALUE"),
+        (["run", "--backend", "nuts", "--backend-option", "steps=3", "--instance", "gaussian", "--runs", "1", "--steps", "2"], "bad option for back-end 'nuts'"),
+        (["analyze-efe", "--backends", "hmc"], "unknown back-end 'hmc'"),
+        (["analyze-efe", "--state-steps", "a,b"], "--state-steps must be comma-separated integers"),
         (["plot", "missing.nc"], "no such results file"),
         (["run", "--instance", "missing.nc"], "no such instance file"),
         (["instance", "build", "missing.nc", "--out", "i.nc"], "no such scene file"),
