@@ -137,6 +137,10 @@ def test_float32_experiment_runs_end_to_end(tmp_path):
         "ds = run_scenario('stationary', policies='aif,ts,oracle', n_runs=3, n_steps=12,"
         " instance=synthetic_instance(1, n_arms=3, n_features=2, n_pixels=30), progress=False)\n"
         f"write_netcdf(ds, {str(tmp_path / 'f32.nc')!r})\n"
+        "ds = run_scenario('stationary', policies='aif', n_runs=2, n_steps=4, backend='nuts', efe='unscented',"
+        " backend_options={'num_warmup': 5, 'num_samples': 10},"
+        " instance=synthetic_instance(1, n_arms=3, n_features=2, n_pixels=30), progress=False)\n"
+        f"write_netcdf(ds, {str(tmp_path / 'f32_nuts.nc')!r})\n"
     )
     env = dict(os.environ, JAX_ENABLE_X64="0")
     subprocess.run([sys.executable, "-c", script], check=True, env=env, timeout=300)
@@ -144,6 +148,8 @@ def test_float32_experiment_runs_end_to_end(tmp_path):
     assert ds["psi"].dtype == np.float32
     assert np.all(np.isfinite(ds["efe"].sel(policy="aif")))
     assert np.all(ds["regret"].values >= 0)
+    nuts = xr.open_dataset(tmp_path / "f32_nuts.nc")
+    assert nuts["psi"].dtype == np.float32 and np.all(np.isfinite(nuts["efe"].values))
 
 
 @pytest.mark.parametrize("backend", ["laplace-batch", "nuts", "vi"])
