@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from bandits import synthetic_instance
+from bandits import ActiveInference, synthetic_instance
 from evaluation.efe_analysis import AnalysisConfig, analyze_efe, collect_states, error_tree, fit_beliefs, summary_markdown
 from evaluation.efe_plots import plot_all
 from evaluation.results import write_netcdf
@@ -14,9 +14,8 @@ from inference import get_backend, prior_belief
 
 CONFIG = AnalysisConfig(
     n_runs=1, state_steps=(3, 8), backends=("laplace", "nuts"), approximations=("laplace", "mc"),
-    reference_warmup=150, reference_draws=300, regret_runs=2, regret_steps=4,
+    reference_warmup=150, reference_draws=300, regret_runs=0,
     backend_options={"nuts": {"num_warmup": 100, "num_samples": 300}},
-    runner_options={"nuts": {"num_warmup": 10, "num_samples": 20}},
 )
 
 
@@ -36,7 +35,19 @@ def test_dataset_dims_and_reference_convergence(analysis):
     assert dict(ds.sizes)["state"] == 2 and list(ds["backend"].values) == ["laplace", "nuts"]
     assert np.all(np.isfinite(ds["G"].values)) and np.all(np.isfinite(ds["G_ref"].values))
     assert float(ds["reference_rhat"].max()) < 1.1
-    assert np.all(np.isfinite(ds["final_regret"].values))
+    assert np.all(np.isnan(ds["final_regret"].values))  # regret_runs = 0: skipped
+
+
+def test_regret_of_a_pair_is_its_experiment(small):
+    """The regret a pair gets is the final cumulative regret of run_scenario with that back-end and approximation."""
+    from evaluation.experiment import run_scenario
+
+    config = AnalysisConfig(n_runs=1, state_steps=(2,), backends=("laplace-batch",), approximations=("unscented",),
+                            reference_warmup=20, reference_draws=20, regret_runs=2, regret_steps=4)
+    ds = analyze_efe(small, config, progress=False)
+    direct = run_scenario("dynamic", policies={"aif": ActiveInference(30.0, method="unscented")},
+                          n_runs=2, n_steps=4, backend="laplace-batch", instance=small, progress=False)
+    np.testing.assert_allclose(ds["final_regret"].values[0, 0], direct["cumulative_regret"].isel(step=-1).sel(policy="aif").values)
 
 
 def test_metrics_recomputed_in_numpy(analysis):
