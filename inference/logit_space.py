@@ -82,12 +82,14 @@ def logit_draws(belief: SampleBelief, context: Array) -> Array:
 def moment_match(draws: Array) -> LogitGaussian:
     """The Gaussian with the mean and covariance of logit draws ``(S, F)``.
 
-    A jitter of ``1e-10`` times the mean variance keeps the Cholesky factor
-    defined when the draws are nearly degenerate.
+    A jitter of the mean variance times ``1e-10`` (float64) or ``1e-5``
+    (float32) keeps the Cholesky factor defined when the draws are degenerate
+    (fewer draws than outcomes).
     """
     mean = jnp.mean(draws, axis=0)
     centred = draws - mean
     cov = centred.T @ centred / (draws.shape[0] - 1)
-    jitter = 1e-10 * (jnp.trace(cov) / cov.shape[0] + jnp.finfo(cov.dtype).tiny)
+    scale = 1e-10 if jnp.finfo(cov.dtype).bits >= 64 else 1e-5
+    jitter = scale * (jnp.trace(cov) / cov.shape[0] + jnp.finfo(cov.dtype).tiny)
     cov = cov + jitter * jnp.eye(cov.shape[0], dtype=cov.dtype)
     return LogitGaussian(mean, cov, jnp.linalg.cholesky(cov))
