@@ -55,13 +55,20 @@ def _make_guide(kind: str, model, rank: int):
 
 
 def prior_params(kind: str, flat: FlatModel, prior: GaussianBelief, rank: int) -> dict:
-    """Guide parameters that make the guide equal to the prior (lowrank: its diagonal)."""
+    """Guide parameters that make the guide equal to the (diagonal) prior.
+
+    The low-rank guide cannot start at a zero factor ``W`` (the ELBO's
+    gradient in ``W`` vanishes there, so it would stay diagonal): ``W`` starts
+    at 1 % of the prior sd times fixed normal draws, and the diagonal is
+    reduced so that the variances still equal the prior's.
+    """
     sd = jnp.sqrt(jnp.diag(prior.cov))
     if kind == "multivariate":
         return {"auto_loc": prior.mean, "auto_scale_tril": jnp.linalg.cholesky(prior.cov)}
     if kind == "lowrank":
-        factor = jnp.zeros((prior.mean.shape[0], rank), prior.mean.dtype)
-        return {"auto_loc": prior.mean, "auto_cov_factor": factor, "auto_scale": sd}
+        draws = jax.random.normal(jax.random.PRNGKey(0), (prior.mean.shape[0], rank), prior.mean.dtype)
+        factor = 0.01 * sd[:, None] * draws / jnp.sqrt(rank)
+        return {"auto_loc": prior.mean, "auto_cov_factor": factor, "auto_scale": jnp.sqrt(sd**2 - jnp.sum(factor**2, axis=1))}
     loc, scale = flat.unravel(prior.mean)[flat.latent], flat.unravel(sd)[flat.latent]
     return {f"{flat.latent}_auto_loc": loc, f"{flat.latent}_auto_scale": scale}
 

@@ -159,6 +159,9 @@ def test_other_guides_fit_and_the_mean_field_one_is_narrower(guide, data, refere
     assert mean_err < 0.3, mean_err
     if guide == "normal":
         assert np.median(np.diag(belief.cov) / np.diag(ref_cov)) < 1.0
+    else:  # the low-rank factor grew from its 1 % start: the guide learned correlations
+        start = prior_params("lowrank", flat_model(softmax_arm, {"n_outcomes": F}, (C + 1, F)), prior_belief(C, F), rank=4)
+        assert np.linalg.norm(state.params["auto_cov_factor"]) > 5 * np.linalg.norm(start["auto_cov_factor"])
 
 
 def test_nuts_divergences_are_recorded_not_raised(data):
@@ -177,7 +180,9 @@ def test_svi_prior_params_reproduce_the_prior():
     for guide in ("multivariate", "normal", "lowrank"):
         belief = guide_gaussian(guide, flat, prior_params(guide, flat, prior, rank=2))
         np.testing.assert_allclose(belief.mean, prior.mean)
-        np.testing.assert_allclose(belief.cov, prior.cov, atol=1e-12)
+        np.testing.assert_allclose(np.diag(belief.cov), np.diag(prior.cov), rtol=1e-12)
+        # the low-rank factor starts small but not zero (its gradient vanishes at zero)
+        np.testing.assert_allclose(belief.cov, prior.cov, atol=1e-3 * float(prior.cov[0, 0]))
 
 
 def test_history_buffer_masks_and_stops_at_capacity():
