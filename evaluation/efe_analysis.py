@@ -153,8 +153,13 @@ def _map_states(fn, histories: History, key):
     return jax.jit(jax.vmap(jax.vmap(fn)))(keys, histories)
 
 
-def fit_beliefs(name: str, histories: History, prior: GaussianBelief, key, options: dict | None = None):
-    """Belief of back-end ``name`` on every (state, arm) history (stacked over state, arm)."""
+def fit_beliefs(name: str, histories: History, prior: GaussianBelief, key, options: dict | None = None,
+                prior_mean: float = 0.5, prior_var: float = 5.0):
+    """Belief of back-end ``name`` on every (state, arm) history (stacked over state, arm).
+
+    ``prior`` starts the online Laplace; ``prior_mean, prior_var`` are the same
+    prior for the NumPyro program of the batch back-ends.
+    """
     cap, n_features = histories.contexts.shape[-2:]
     n_outcomes = prior.mean.shape[-1] // (n_features + 1)
     if name == "laplace":
@@ -170,7 +175,8 @@ def fit_beliefs(name: str, histories: History, prior: GaussianBelief, key, optio
             return backend.belief(state)
 
         return _map_states(fn, histories, key)
-    backend = get_backend(name, n_features=n_features, n_outcomes=n_outcomes, capacity=cap, **(options or {}))
+    backend = get_backend(name, n_features=n_features, n_outcomes=n_outcomes, capacity=cap,
+                          prior_mean=prior_mean, prior_var=prior_var, **(options or {}))
 
     def fn(k, hist):
         start = backend.init(prior)
@@ -261,7 +267,8 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
         bar.set_postfix_str(f"beliefs {name}")
         t0 = time.perf_counter()
         beliefs = fit_beliefs(name, states.histories, prior, jax.random.fold_in(key_fit, i),
-                              config.backend_options.get(name, {}) if name in BATCH_BACKENDS else None)
+                              config.backend_options.get(name, {}) if name in BATCH_BACKENDS else None,
+                              prior_mean=spec.prior_mean, prior_var=spec.prior_var)
         for j, approx in enumerate(config.approximations):
             integrals = get_integrals(approx, n_samples=config.n_samples)
             fn = jax.jit(jax.vmap(lambda k, b, x, lp: all_arms_efe(integrals, k, b, x, lp)))
