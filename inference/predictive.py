@@ -15,13 +15,13 @@ moment match.
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 from jax import Array
 
 from inference.belief import SampleBelief
 from inference.laplace_mode import OutcomeLaplace, solve_all_outcomes
 from inference.logit_space import LogitGaussian, logit_draws, moment_match, project
 from inference.outcome_integrals.base import OutcomeIntegrals, OutcomeMoments
+from inference.outcome_integrals.laplace import laplace_evidence
 
 
 def logit_gaussian(belief, context: Array) -> LogitGaussian:
@@ -84,6 +84,4 @@ class LaplacePredictive(NamedTuple):
 
 def laplace_predictive(belief, context: Array) -> LaplacePredictive:
     """Predictive ``q(o)`` from the Laplace evidence of each outcome, renormalised over o."""
-    sol = laplace_outcomes(belief, context)
-    log_mass = jax.nn.logsumexp(sol.log_evidence)
-    return LaplacePredictive(jnp.exp(sol.log_evidence - log_mass), jnp.exp(log_mass), sol.kl)
+    return LaplacePredictive(*laplace_evidence(logit_gaussian(belief, context)))

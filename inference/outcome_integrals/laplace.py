@@ -26,12 +26,17 @@ from inference.logit_space import LogitGaussian
 from inference.outcome_integrals.base import OutcomeIntegrals, OutcomeMoments, entropy
 
 
-def laplace_moments(logit: LogitGaussian) -> OutcomeMoments:
-    """Laplace outcome moments of one arm (see module docstring)."""
+def laplace_evidence(logit: LogitGaussian) -> tuple[Array, Array, Array]:
+    """``(q, raw_mass, kl)``: the renormalised Laplace evidence, its raw sum over o, and ``KL_o``."""
     sol = solve_all_outcomes(logit)
     log_mass = jax.nn.logsumexp(sol.log_evidence)
-    q = jnp.exp(sol.log_evidence - log_mass)
-    return OutcomeMoments(q, entropy(q) - jnp.sum(q * sol.kl), jnp.exp(log_mass))
+    return jnp.exp(sol.log_evidence - log_mass), jnp.exp(log_mass), sol.kl
+
+
+def laplace_moments(logit: LogitGaussian) -> OutcomeMoments:
+    """Laplace outcome moments of one arm (see module docstring)."""
+    q, raw_mass, kl = laplace_evidence(logit)
+    return OutcomeMoments(q, entropy(q) - jnp.sum(q * kl), raw_mass)
 
 
 def laplace() -> OutcomeIntegrals:
