@@ -1,6 +1,5 @@
 """Environments, instances, preferences, expected free energy, policies and the Agent."""
 
-from models import _config  # noqa: F401  (float64 by default)
 from bandits.agent import Agent
 from bandits.efe import EFE, METHODS, expected_free_energy
 from bandits.environment import MODES, EnvironmentArrays, StepDraw, draw_experiment, draw_step
@@ -19,6 +18,7 @@ from bandits.policies import (
     parse_policies,
 )
 from bandits.preferences import ScheduledPreference, StationaryPreference, target_preference, validate_preference
+from models import _config  # noqa: F401  (float64 by default)
 
 __all__ = [
     "EFE",

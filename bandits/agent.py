@@ -8,6 +8,7 @@ preference, hyperparameters) is saved to netCDF and loaded back; no pickle.
 """
 
 import json
+import warnings
 from dataclasses import asdict
 
 import jax
@@ -18,9 +19,10 @@ import xarray as xr
 from bandits.policies import POLICIES, make_policy
 from bandits.policies.base import DecisionView
 from bandits.preferences import target_preference, validate_preference
-from inference.backend import BATCH_BACKENDS, get_backend
-from inference.belief import prior_belief
+from inference.arms import arm_beliefs
+from inference.backend import default_backend
 from inference.validation import check_context, check_outcome
+from models import code_outcome, code_preference, get_model
 
 
 def _policy_name(policy) -> str:
@@ -31,7 +33,7 @@ def _policy_name(policy) -> str:
 
 
 class Agent:
-    """A contextual-bandit agent over K arms with a softmax outcome model.
+    """A contextual-bandit agent over K arms with any registered arm model (the softmax arm by default).
 
     Parameters
     ----------
@@ -45,15 +47,22 @@ class Agent:
     preference : str, int or array, optional
         A label name or index (0.8 on it, the rest shared) or a full vector.
         Defaults to the first label.
-    backend : str
+    backend : str, optional
         Inference back-end name (see :func:`inference.get_backend`):
-        ``laplace``, ``laplace-batch``, ``nuts`` or ``vi``.
+        ``laplace``, ``laplace-batch``, ``nuts`` or ``vi``. Default: ``laplace``
+        for the softmax arm, ``laplace-batch`` (with a warning) for a model
+        without an online update.
     prior_mean, prior_var : float
-        The prior ``N(prior_mean 1, prior_var I)`` of every arm.
+        The Gaussian prior ``N(prior_mean 1, prior_var I)``, for models that have one.
     capacity : int
-        Most observations one arm may get with a batch back-end (its history buffer).
+        Most observations one arm (all arms, for a pooled model) may get with a
+        batch back-end (its history buffer).
     backend_options : dict, optional
         Options of the back-end (see :func:`inference.get_backend`).
+    model : str or ArmModel
+        A registered arm model (:func:`models.available_models`).
+    model_options : dict, optional
+        Further hyperparameters of the model's program.
 
     Examples
     --------
@@ -74,11 +83,13 @@ class Agent:
         policy="aif",
         preference=None,
         *,
-        backend: str = "laplace",
+        backend: str | None = None,
         prior_mean: float = 0.5,
         prior_var: float = 5.0,
         capacity: int = 256,
         backend_options: dict | None = None,
+        model="softmax_arm",
+        model_options: dict | None = None,
     ):
         self.label_names = tuple(label_names)
         self.n_arms, self.n_features = int(n_arms), int(n_features)
@@ -86,27 +97,36 @@ class Agent:
         self.policy_name = _policy_name(self.policy)
         if self.policy_name == "oracle":
             raise ValueError("the oracle needs the true parameters; it runs only in the simulator")
+        self.model = get_model(model)
+        if backend is None:
+            backend = default_backend(self.model)
+            if backend != "laplace":
+                warnings.warn(f"model {self.model.name!r} has no online update; using back-end {backend!r}", stacklevel=2)
         self.backend_name = backend
         self.capacity = int(capacity)
         self.backend_options = dict(backend_options or {})
-        self._backend = get_backend(
+        self.model_options = dict(model_options or {})
+        self.prior_mean, self.prior_var = float(prior_mean), float(prior_var)
+        self._arms = arm_beliefs(
             backend,
+            n_arms=self.n_arms,
             n_features=self.n_features,
-            n_outcomes=self.n_outcomes,
+            n_labels=self.n_outcomes,
             capacity=self.capacity,
+            model=self.model,
             prior_mean=prior_mean,
             prior_var=prior_var,
+            model_options=self.model_options,
             **self.backend_options,
         )
-        self.prior_mean, self.prior_var = float(prior_mean), float(prior_var)
-        prior = prior_belief(n_features, self.n_outcomes, prior_mean=prior_mean, prior_var=prior_var, n_arms=n_arms)
-        self.state = jax.vmap(self._backend.init)(prior)
+        self.state = self._arms.init()
         self.counts = np.zeros(n_arms, dtype=np.int64)
         self.reward_sums = np.zeros(n_arms)
         self.last_info = None
         self.set_preference(0 if preference is None else preference)
         self._select = jax.jit(self.policy.select)
-        self._update = jax.jit(self._backend.update)
+        self._update = jax.jit(self._arms.update)
+        self._beliefs = jax.jit(self._arms.beliefs)
 
     @property
     def n_outcomes(self) -> int:
@@ -115,7 +135,7 @@ class Agent:
     @property
     def belief(self):
         """The current belief per arm (stacked over K)."""
-        return jax.vmap(self._backend.belief)(self.state)
+        return self._beliefs(self.state)
 
     @property
     def _dtype(self):
@@ -148,8 +168,8 @@ class Agent:
         view = DecisionView(
             contexts=contexts,
             belief=self.belief,
-            preference=jnp.asarray(self.preference, contexts.dtype),
-            target=jnp.asarray(self.target),
+            preference=code_preference(self.model, jnp.asarray(self.preference, contexts.dtype), self.target),
+            target=jnp.asarray(1 if self.model.binary else self.target),
             counts=jnp.asarray(self.counts),
             reward_sums=jnp.asarray(self.reward_sums, contexts.dtype),
             step=jnp.asarray(int(self.counts.sum())),
@@ -161,31 +181,33 @@ class Agent:
     def observe(self, arm: int, context, outcome: int, key=None) -> None:
         """Update arm ``arm``'s belief with ``outcome`` seen at ``context``.
 
-        The reward (outcome equals the current target) enters the running
-        statistics that the classic policies use.
+        ``outcome`` is a label index; a binary model observes whether it is
+        the current target. The reward (outcome equals the current target)
+        enters the running statistics that the classic policies use.
         """
         if not 0 <= int(arm) < self.n_arms:
             raise ValueError(f"arm must be in 0..{self.n_arms - 1}, got {arm}")
         context = jnp.asarray(context, dtype=self._dtype)
         check_context(context, self.n_features)
         check_outcome(outcome, self.n_outcomes)
-        if self.backend_name in BATCH_BACKENDS and self.counts[arm] >= self.capacity:
+        if self._arms.is_full(self.counts, int(arm)):
+            whose = "the arms have" if self._arms.pooled else f"arm {arm} has"
             raise ValueError(
-                f"arm {arm} has {self.capacity} observations, the history capacity of back-end "
+                f"{whose} {self.capacity} observations, the history capacity of back-end "
                 f"{self.backend_name!r}; build the agent with a larger capacity="
             )
         key = jax.random.PRNGKey(0) if key is None else key
-        arm_state = jax.tree.map(lambda a: a[arm], self.state)
-        new = self._update(key, arm_state, context, jnp.asarray(outcome))
-        self.state = jax.tree.map(lambda a, b: a.at[arm].set(b), self.state, new)
+        coded = code_outcome(self.model, jnp.asarray(outcome), self.target)
+        self.state = self._update(key, self.state, jnp.asarray(int(arm)), context, coded)
         self.counts[arm] += 1
         self.reward_sums[arm] += float(int(outcome) == self.target)
 
     def to_dataset(self) -> xr.Dataset:
         """The agent's state as an xarray Dataset.
 
-        Every leaf of the back-end state (stacked over arms) is a variable
-        ``state_<i>`` with dims ``(arm, state_<i>_0, ...)``, so any back-end
+        Every leaf of the back-end state is a variable ``state_<i>`` with dims
+        ``(arm, state_<i>_0, ...)`` (no ``arm`` axis for a pooled model's joint
+        state), so any model and back-end
         (a Gaussian, a history with NUTS draws, guide parameters) saves and
         loads exactly; ``counts``, ``reward_sums`` and ``preference`` sit beside.
         """
@@ -194,6 +216,8 @@ class Agent:
             "policy_params": asdict(self.policy),
             "backend": self.backend_name,
             "backend_options": self.backend_options,
+            "model": self.model.name,
+            "model_options": self.model_options,
             "capacity": self.capacity,
             "prior_mean": self.prior_mean,
             "prior_var": self.prior_var,
@@ -208,7 +232,8 @@ class Agent:
             leaf = np.asarray(leaf)
             if leaf.dtype == bool:
                 leaf = leaf.astype(np.int8)
-            data[f"state_{i}"] = (("arm",) + tuple(f"state_{i}_{j}" for j in range(leaf.ndim - 1)), leaf)
+            lead = () if self._arms.pooled else ("arm",)
+            data[f"state_{i}"] = (lead + tuple(f"state_{i}_{j}" for j in range(leaf.ndim - len(lead))), leaf)
         return xr.Dataset(
             data,
             coords={"outcome": list(self.label_names), "arm": np.arange(self.n_arms)},
@@ -238,6 +263,8 @@ class Agent:
             prior_var=config["prior_var"],
             capacity=config.get("capacity", 256),
             backend_options=config.get("backend_options"),
+            model=config.get("model", "softmax_arm"),
+            model_options=config.get("model_options"),
         )
         leaves, treedef = jax.tree.flatten(agent.state)
         loaded = [

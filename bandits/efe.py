@@ -26,7 +26,7 @@ import numpy as np
 from jax import Array
 
 from bandits.preferences import validate_preference
-from inference.belief import SampleBelief
+from inference.belief import LatentBelief, is_draws
 from inference.outcome_integrals import APPROXIMATIONS, OutcomeIntegrals, OutcomeMoments, get_integrals
 from inference.predictive import outcome_moments
 from inference.validation import check_context, is_concrete
@@ -76,7 +76,7 @@ def all_arms_efe(integrals: OutcomeIntegrals, key: Array, beliefs, contexts: Arr
 
 
 def _dim_and_batch(belief) -> tuple[int, bool]:
-    if isinstance(belief, SampleBelief):
+    if is_draws(belief):
         return belief.draws.shape[-1], belief.draws.ndim == 3
     return belief.mean.shape[-1], belief.mean.ndim == 2
 
@@ -120,6 +120,8 @@ def expected_free_energy(
     integrals = get_integrals(method, n_samples=n_samples, **options)
     dim, batched = _dim_and_batch(belief)
     n_out = np.shape(preference)[-1] if np.ndim(preference) else 0
+    if isinstance(belief, LatentBelief):  # any model: the logits' length is checked against the preference
+        return _latent_efe(integrals, belief, context, preference, key, batched, n_out)
     if n_out < 2 or dim % n_out:
         raise ValueError(f"a preference over F = {n_out} outcomes does not fit a belief of length D = {dim} = (C + 1) F")
     n_features = dim // n_out - 1
@@ -135,9 +137,27 @@ def expected_free_energy(
     log_pref = jnp.log(jnp.asarray(preference, dtype=dtype))
     context = jnp.asarray(context, dtype=dtype)
     if key is None:
-        if integrals.needs_key and not isinstance(belief, SampleBelief):
+        if integrals.needs_key and not is_draws(belief):
             raise ValueError(f"method {method!r} draws samples: pass a PRNG key")
         key = jax.random.PRNGKey(0)
+    if not batched:
+        return arm_efe(integrals, key, belief, context, log_pref)
+    return all_arms_efe(integrals, key, belief, context, log_pref)
+
+
+def _latent_efe(integrals, belief, context, preference, key, batched, n_out) -> EFE:
+    dtype = belief.draws.dtype
+    context = jnp.asarray(context, dtype=dtype)
+    if bool(jnp.any(jnp.isnan(context))):
+        raise ValueError("context contains NaN")
+    one = jax.tree.map(lambda d: d[0], belief) if batched else belief
+    n_logits = jax.eval_shape(lambda b, x: b.logits(b.draws[0], x), one, context[0] if batched else context).shape[-1]
+    if n_out != n_logits:
+        raise ValueError(f"a preference over F = {n_out} outcomes does not fit a model with {n_logits} outcomes")
+    if is_concrete(preference):
+        preference = validate_preference(preference, n_out)
+    log_pref = jnp.log(jnp.asarray(preference, dtype=dtype))
+    key = jax.random.PRNGKey(0) if key is None else key
     if not batched:
         return arm_efe(integrals, key, belief, context, log_pref)
     return all_arms_efe(integrals, key, belief, context, log_pref)

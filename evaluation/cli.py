@@ -66,6 +66,17 @@ def build_parser() -> argparse.ArgumentParser:
         "(multivariate, normal, lowrank), num_steps, num_particles, learning_rate, rank; laplace-batch tol, max_iter",
     )
     run.add_argument(
+        "--model", default=None,
+        help="arm model, a NumPyro program registered in models/ (see 'aif-cmab models'): softmax_arm (the "
+        "paper's, default), logistic_arm (hit/miss of the target), dirichlet_arm (non-contextual), "
+        "hierarchical_softmax (sites pooled); a model other than softmax_arm runs with a batch back-end",
+    )
+    run.add_argument(
+        "--model-option", action="append", default=[], metavar="KEY=VALUE",
+        help="a hyperparameter of the model's program, repeatable: concentration (dirichlet_arm), pool_scale "
+        "(hierarchical_softmax); prior_mean and prior_var come from the scenario",
+    )
+    run.add_argument(
         "--efe", default=None,
         help="EFE approximation of the aif policy: laplace (the paper's), mc, unscented, probit, laplace-bridge "
         "(default: the scenario's, laplace)",
@@ -80,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default="results/results.nc", help="netCDF file to write (default: results/results.nc)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    sub.add_parser("models", help="list the registered arm models (NumPyro programs) and their hyperparameters",
+                   description="List the arm models registered in models/ (the contract: models/contract.py).")
     plot = sub.add_parser("plot", help="plot mean cumulative regret with 1-sigma bands per policy")
     plot.add_argument("results", help="a netCDF file written by 'aif-cmab run'")
     plot.add_argument("--out", default=None, help="PNG to write (default: the results path with .png)")
@@ -234,6 +247,10 @@ def _run(args) -> int:
     # Check every name before the (possibly slow) instance is built.
     scenario = get_scenario(args.scenario)
     check_backend(args.backend or scenario.backend)
+    from models import get_model
+
+    get_model(args.model)
+    model_options = parse_options(args.model_option, flag="--model-option")
     if args.efe is not None:
         get_integrals(args.efe)
     backend_options = parse_options(args.backend_option)
@@ -253,6 +270,8 @@ def _run(args) -> int:
         efe=args.efe,
         instance=instance,
         progress=not args.quiet,
+        model=args.model,
+        model_options=model_options,
     )
     path = write_netcdf(ds, args.out)
     table = final_regret_table(ds)
@@ -264,7 +283,7 @@ def _run(args) -> int:
     return 0
 
 
-def parse_options(pairs) -> dict:
+def parse_options(pairs, flag: str = "--backend-option") -> dict:
     """``["num_samples=200", "guide=normal"]`` -> ``{"num_samples": 200, "guide": "normal"}`` (numbers parsed).
 
     Raises
@@ -276,7 +295,7 @@ def parse_options(pairs) -> dict:
     for item in pairs:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
-            raise ValueError(f"--backend-option must be KEY=VALUE, got {item!r}")
+            raise ValueError(f"{flag} must be KEY=VALUE, got {item!r}")
         for cast in (int, float):
             try:
                 value = cast(value)
@@ -491,6 +510,17 @@ def _instance_command(args) -> int:
     return 0
 
 
+def _models(args) -> int:
+    from models import MODELS
+
+    for name, model in MODELS.items():
+        hyper = ", ".join(f"{k}={v}" for k, v in model.hyperparameters.items()) or "none"
+        kinds = [k for k, on in (("binary", model.binary), ("pooled", model.pooled), ("softmax layout", model.softmax_layout)) if on]
+        print(f"{name}: {model.description}")
+        print(f"    latent {', '.join(model.latent)}; hyperparameters {hyper}" + (f"; {', '.join(kinds)}" if kinds else ""))
+    return 0
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -500,7 +530,7 @@ def main(argv=None) -> int:
     try:
         return {"run": _run, "plot": _plot, "scene": _scene, "instance": _instance_command,
                 "trials": _trials, "report": _report, "sweep": _sweep, "combine": _combine,
-                "bench": _bench, "analyze-efe": _analyze_efe}[args.command](args)
+                "bench": _bench, "analyze-efe": _analyze_efe, "models": _models}[args.command](args)
     except (ValueError, OSError) as err:
         print(f"aif-cmab {args.command}: error: {err}", file=sys.stderr)
         return 2

@@ -45,7 +45,6 @@ from inference.model_density import flat_model
 from inference.nuts import run_nuts
 from inference.outcome_integrals import get_integrals, moments_from_draws
 from inference.predictive import logit_draws
-from models import softmax_arm
 
 #: Options of the batch back-ends when they refit a state from the prior.
 ANALYSIS_OPTIONS = {"nuts": {"num_warmup": 200, "num_samples": 200}, "vi": {"num_steps": 1000}}
@@ -193,8 +192,7 @@ def reference_draws(histories: History, prior: GaussianBelief, key, config: Anal
     """Long NUTS draws per (state, arm): ``(S, K, chains, draws, D)``."""
     n_features = histories.contexts.shape[-1]
     n_outcomes = prior.mean.shape[-1] // (n_features + 1)
-    flat = flat_model(softmax_arm, {"n_outcomes": n_outcomes, "prior_mean": prior_mean, "prior_var": prior_var},
-                      (n_features + 1, n_outcomes))
+    flat = flat_model("softmax_arm", n_features, n_outcomes, prior_mean=prior_mean, prior_var=prior_var)
 
     def chain(k, hist):
         k_init, k_run = jax.random.split(k)

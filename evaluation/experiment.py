@@ -1,6 +1,7 @@
 """One call from a scenario to a results Dataset: the path the CLI and notebooks take."""
 
 import dataclasses
+import warnings
 
 from bandits.instance import BanditInstance
 from bandits.policies import parse_policies
@@ -22,6 +23,8 @@ def run_scenario(
     efe: str | None = None,
     instance: BanditInstance | None = None,
     progress: bool = True,
+    model: str | None = None,
+    model_options: dict | None = None,
 ):
     """Run a scenario and return its results Dataset.
 
@@ -39,7 +42,9 @@ def run_scenario(
     mode : {"label", "model"}, optional
     seed : int, optional
     backend : str, optional
-        ``laplace``, ``laplace-batch``, ``nuts`` or ``vi``.
+        ``laplace``, ``laplace-batch``, ``nuts`` or ``vi``. When it is left to
+        the scenario (``laplace``) and the model has no online update, the run
+        falls back to ``laplace-batch`` with a warning.
     backend_options : dict, optional
         Options of the back-end (:func:`inference.get_backend`).
     efe : str, optional
@@ -47,7 +52,15 @@ def run_scenario(
     instance : BanditInstance, optional
         Defaults to :func:`bandits.scene.default_instance`, the synthetic
         Cuprite-like scene through the pipeline (built once, then cached).
+    model : str, optional
+        A registered arm model (:func:`models.available_models`); the softmax arm by default.
+    model_options : dict, optional
+        Hyperparameters of the model's program (``concentration``, ``pool_scale``).
     """
+    from inference.backend import default_backend
+    from models import get_model
+
+    arm_model = get_model(model)
     spec = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
     if policies is None:
         policies = spec.make_policies()
@@ -61,6 +74,9 @@ def run_scenario(
         if not any(isinstance(p, ActiveInference) for p in policies.values()):
             raise ValueError("efe sets the approximation of the aif policy, and no aif policy is run")
         policies = {n: dataclasses.replace(p, method=efe) if isinstance(p, ActiveInference) else p for n, p in policies.items()}
+    if backend is None and spec.backend == "laplace" and default_backend(arm_model) != "laplace":
+        backend = default_backend(arm_model)
+        warnings.warn(f"model {arm_model.name!r} has no online update; using back-end {backend!r}", stacklevel=2)
     config = ExperimentConfig(
         n_runs=spec.n_runs if n_runs is None else n_runs,
         n_steps=spec.n_steps if n_steps is None else n_steps,
@@ -70,6 +86,8 @@ def run_scenario(
         prior_mean=spec.prior_mean,
         prior_var=spec.prior_var,
         backend_options=dict(backend_options or {}),
+        model=arm_model.name,
+        model_options=dict(model_options or {}),
     )
     if instance is None:
         from bandits.scene import default_instance

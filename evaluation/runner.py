@@ -5,7 +5,9 @@ every run, step and arm; :func:`bandits.environment.draw_experiment`), so every
 policy sees the same draws. Then, per policy, the decision loop runs all runs
 at once: at each step the policy chooses from a :class:`DecisionView`, the
 chosen arm's outcome is read from the draws, and only that arm's belief is
-updated by the back-end. Steps go in chunks (one compiled function per policy,
+updated by the back-end (all arms' beliefs are one
+:class:`~inference.arms.ArmBeliefs`, which also covers a pooled model's joint
+state). Steps go in chunks (one compiled function per policy,
 called once per chunk, the carry staying on the device) so that a progress bar
 can move.
 """
@@ -23,8 +25,9 @@ from tqdm.auto import tqdm
 from bandits.environment import EnvironmentArrays, StepDraw, check_mode, draw_experiment
 from bandits.instance import BanditInstance
 from bandits.policies.base import DecisionView, PolicyInfo
-from inference.backend import Backend, check_backend, get_backend
-from inference.belief import prior_belief
+from inference.arms import ArmBeliefs, arm_beliefs
+from inference.backend import check_backend
+from models import code_outcome, code_preference, get_model
 
 
 class RunCarry(NamedTuple):
@@ -57,6 +60,8 @@ class ExperimentConfig:
     prior_mean: float = 0.5
     prior_var: float = 5.0
     backend_options: dict = field(default_factory=dict)
+    model: str = "softmax_arm"
+    model_options: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if int(self.n_runs) < 1:
@@ -65,16 +70,21 @@ class ExperimentConfig:
             raise ValueError(f"steps must be positive, got {self.n_steps}")
         check_mode(self.mode)
         check_backend(self.backend)
+        get_model(self.model)
 
-    def make_backend(self, n_features: int, n_outcomes: int) -> Backend:
-        """The back-end of this experiment; the batch back-ends get room for ``n_steps`` observations per arm."""
-        return get_backend(
+    def make_arm_beliefs(self, n_arms: int, n_features: int, n_labels: int, dtype=None) -> ArmBeliefs:
+        """All arms' beliefs under this experiment's model and back-end (room for ``n_steps`` observations)."""
+        return arm_beliefs(
             self.backend,
+            n_arms=n_arms,
             n_features=n_features,
-            n_outcomes=n_outcomes,
+            n_labels=n_labels,
             capacity=int(self.n_steps),
+            model=self.model,
             prior_mean=self.prior_mean,
             prior_var=self.prior_var,
+            model_options=self.model_options,
+            dtype=dtype,
             **self.backend_options,
         )
 
@@ -97,17 +107,22 @@ def chunk_length(n_steps: int, target: int = 10) -> int:
     return max(d for d in range(1, limit + 1) if n_steps % d == 0)
 
 
-def make_step(policy, backend: Backend):
-    """The per-step transition of one run: ``(carry, (key, draw, preference, target, t)) -> (carry, record)``."""
+def make_step(policy, arms: ArmBeliefs):
+    """The per-step transition of one run: ``(carry, (key, draw, preference, target, t)) -> (carry, record)``.
+
+    For a binary model the policy sees the preference over (miss, hit) and
+    target 1, and the model observes whether the label was the target.
+    """
+    model = arms.model
 
     def step(carry: RunCarry, inputs):
         key, draw, preference, target, t = inputs
         key_select, key_update = jax.random.split(key)
         view = DecisionView(
             contexts=draw.contexts,
-            belief=jax.vmap(backend.belief)(carry.state),
-            preference=preference,
-            target=target,
+            belief=arms.beliefs(carry.state),
+            preference=code_preference(model, preference, target),
+            target=jnp.ones_like(target) if model.binary else target,
             counts=carry.counts,
             reward_sums=carry.reward_sums,
             step=t,
@@ -117,14 +132,12 @@ def make_step(policy, backend: Backend):
         outcome = draw.outcomes[arm]
         reward = (outcome == target).astype(carry.reward_sums.dtype)
         state = carry.state
-        arm_state = jax.tree.map(lambda a: a[arm], state)
         dtype = carry.reward_sums.dtype
         if policy.uses_belief:
-            new = backend.update(key_update, arm_state, draw.contexts[arm], outcome)
-            state = jax.tree.map(lambda a, b: a.at[arm].set(b), state, new)
-            diagnostics = {k: jnp.asarray(v, dtype) for k, v in backend.diagnostics(new).items()}
+            state = arms.update(key_update, state, arm, draw.contexts[arm], code_outcome(model, outcome, target))
+            diagnostics = {k: jnp.asarray(v, dtype) for k, v in arms.diagnostics(state, arm).items()}
         else:
-            diagnostics = {k: jnp.full(jnp.shape(v), jnp.nan, dtype) for k, v in backend.diagnostics(arm_state).items()}
+            diagnostics = {k: jnp.full(jnp.shape(v), jnp.nan, dtype) for k, v in arms.diagnostics(state, arm).items()}
         carry = RunCarry(state, carry.counts.at[arm].add(1), carry.reward_sums.at[arm].add(reward))
         return carry, StepRecord(arm, outcome, reward, info, diagnostics)
 
@@ -133,8 +146,7 @@ def make_step(policy, backend: Backend):
 
 def simulate_policy(
     policy,
-    backend: Backend,
-    prior,
+    arms: ArmBeliefs,
     draws: StepDraw,
     preferences: jax.Array,
     targets: jax.Array,
@@ -144,7 +156,7 @@ def simulate_policy(
 ) -> PolicyResult:
     """Run one policy over all runs and steps of ``draws`` (leading axes ``(run, step)``)."""
     n_runs, n_steps, n_arms = draws.outcomes.shape
-    step = make_step(policy, backend)
+    step = make_step(policy, arms)
     dtype = draws.contexts.dtype
 
     def advance(carry, run_keys, chunk_draws, chunk_prefs, chunk_targets, chunk_t):
@@ -155,7 +167,7 @@ def simulate_policy(
         return jax.vmap(one_run)(carry, run_keys, chunk_draws)
 
     advance = jax.jit(advance, donate_argnums=0)
-    init_state = jax.vmap(backend.init)(prior)  # one state per arm
+    init_state = arms.init()
     carry = RunCarry(
         jax.tree.map(lambda a: jnp.broadcast_to(a, (n_runs,) + jnp.shape(a)), init_state),
         jnp.zeros((n_runs, n_arms), jnp.int32),
@@ -225,15 +237,7 @@ def run_experiment(
     key_env, key_policy = jax.random.split(key)
     targets_j = jnp.asarray(targets, jnp.int32)
     draws = draw_experiment(key_env, env, targets_j, config.n_runs, config.mode)
-    prior = prior_belief(
-        instance.n_features,
-        instance.n_outcomes,
-        prior_mean=config.prior_mean,
-        prior_var=config.prior_var,
-        n_arms=instance.n_arms,
-        dtype=dtype,
-    )
-    backend = config.make_backend(instance.n_features, instance.n_outcomes)
+    arms = config.make_arm_beliefs(instance.n_arms, instance.n_features, instance.n_outcomes, dtype)
     prefs_j = jnp.asarray(preferences, dtype)
     results = {}
     bar = tqdm(total=config.n_steps * len(policies), desc="steps", unit="step", disable=not progress)
@@ -242,5 +246,5 @@ def run_experiment(
             bar.set_postfix_str(name)
             # Each policy has its own key stream (fixed by its name); the environment draws are shared.
             key_name = jax.random.fold_in(key_policy, zlib.crc32(name.encode()))
-            results[name] = simulate_policy(policy, backend, prior, draws, prefs_j, targets_j, key_name, progress=bar)
+            results[name] = simulate_policy(policy, arms, draws, prefs_j, targets_j, key_name, progress=bar)
     return draws, results

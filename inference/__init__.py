@@ -7,7 +7,6 @@ through the NumPyro program's log density. The EFE approximations of the
 outcome integrals are in :mod:`inference.outcome_integrals`.
 """
 
-from models import _config  # noqa: F401  (float64 by default)
 from inference.backend import BACKENDS, Backend, available_backends, check_backend, get_backend
 from inference.belief import GaussianBelief, SampleBelief, moment_belief, prior_belief
 from inference.history import History, empty_history
@@ -23,6 +22,7 @@ from inference.predictive import (
     sample_logits,
     sample_outcome_probs,
 )
+from models import _config  # noqa: F401  (float64 by default)
 
 __all__ = [
     "BACKENDS",

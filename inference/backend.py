@@ -3,7 +3,8 @@
 A back-end is a NamedTuple of three pure functions:
 
 - ``init(prior) -> state``: from a prior :class:`~inference.belief.GaussianBelief`;
-- ``update(key, state, context, outcome) -> state``: one arm's measurement update;
+- ``update(key, state, context, outcome) -> state``: one arm's measurement update
+  (a pooled model's joint back-end also takes the ``arm``, :mod:`inference.arms`);
 - ``belief(state) -> Belief``: what the predictive interface and the policies see
   (all three act on one arm; the runner vmaps them over arms and runs);
 - ``diagnostics(state) -> dict``: scalars about the last update (NUTS
@@ -57,23 +58,29 @@ def get_backend(
     prior_mean: float = 0.5,
     prior_var: float = 5.0,
     model=None,
+    n_arms: int | None = None,
+    model_options: dict | None = None,
     **options,
 ) -> Backend:
-    """Build the back-end called ``name``.
+    """Build the back-end called ``name`` over one arm (over all arms for a pooled model).
 
     Parameters
     ----------
     name : str
         One of :data:`BACKENDS`.
     n_features, n_outcomes : int
-        C and F; required by the batch back-ends.
+        C and the number of outcomes the program sees; required by the batch back-ends.
     capacity : int
         Most observations one arm can get (the runner passes the number of
         steps); required by the batch back-ends.
     prior_mean, prior_var : float
-        The prior of the NumPyro program (the batch back-ends' log density).
-    model : callable, optional
-        The NumPyro arm program, :func:`models.softmax_arm` by default.
+        The Gaussian prior's hyperparameters, passed to the program when it has them.
+    model : ArmModel or str, optional
+        A registered arm model (:mod:`models.registry`), the softmax arm by default.
+    n_arms : int, optional
+        K, for a pooled model.
+    model_options : dict, optional
+        Further hyperparameters of the program (``concentration``, ``pool_scale``).
     **options
         Options of the back-end: ``num_warmup, num_samples, max_tree_depth``
         (nuts); ``guide, num_steps, num_particles, learning_rate, rank`` (vi);
@@ -82,15 +89,16 @@ def get_backend(
     Raises
     ------
     ValueError
-        For an unknown name, a missing size, or an option the back-end does not take.
+        For an unknown name, a missing size, an option the back-end does not
+        take, or the online ``laplace`` with a model other than the softmax arm.
     """
     check_backend(name)
-    from models import softmax_arm
+    from models import get_model
 
-    model = softmax_arm if model is None else model
+    arm_model = get_model(model)
+    hyper = model_hyperparameters(arm_model, prior_mean, prior_var, model_options)
     if name == "laplace":
-        if model is not softmax_arm:
-            raise ValueError("the online 'laplace' back-end is specific to the softmax arm; use a batch back-end")
+        check_online(arm_model, hyper)
         if options:
             raise ValueError(f"back-end 'laplace' takes no options, got {', '.join(options)}")
         from inference.laplace import online_laplace
@@ -100,14 +108,43 @@ def get_backend(
         raise ValueError(f"back-end {name!r} needs n_features, n_outcomes and capacity (the longest history of one arm)")
     from inference.model_density import flat_model
 
-    flat = flat_model(model, {"n_outcomes": n_outcomes, "prior_mean": prior_mean, "prior_var": prior_var},
-                      (n_features + 1, n_outcomes))
+    flat = flat_model(arm_model, n_features, n_outcomes, n_arms=n_arms, **hyper)
+    return batch_backend(name, flat, capacity, n_features, **options)
+
+
+def model_hyperparameters(model, prior_mean: float, prior_var: float, model_options: dict | None) -> dict:
+    """The program's hyperparameters: ``prior_mean`` and ``prior_var`` where it has them, then ``model_options``."""
+    hyper = {k: v for k, v in (("prior_mean", prior_mean), ("prior_var", prior_var)) if k in model.hyperparameters}
+    return {**hyper, **dict(model_options or {})}
+
+
+def check_online(model, hyperparameters: dict) -> None:
+    """Raise ``ValueError`` unless the online ``laplace`` back-end applies to ``model``."""
+    if model.name != "softmax_arm":
+        raise ValueError(
+            f"model {model.name!r} has no online update: the online 'laplace' back-end is specific to the "
+            f"softmax arm; use one of the batch back-ends {', '.join(BATCH_BACKENDS)}"
+        )
+    extra = set(hyperparameters) - {"prior_mean", "prior_var"}
+    if extra:
+        raise ValueError(f"back-end 'laplace' takes no model options, got {', '.join(sorted(extra))}")
+
+
+def default_backend(model) -> str:
+    """``laplace`` for the softmax arm (the fast online path), ``laplace-batch`` for any other model."""
+    return "laplace" if getattr(model, "name", model) in (None, "softmax_arm") else "laplace-batch"
+
+
+def batch_backend(name: str, flat, capacity: int, n_features: int, **options) -> Backend:
+    """The batch back-end ``name`` over a :class:`~inference.model_density.FlatModel`."""
     if name == "laplace-batch":
         from inference.laplace_batch import batch_laplace as factory
     elif name == "nuts":
         from inference.nuts import nuts as factory
-    else:
+    elif name == "vi":
         from inference.svi import svi as factory
+    else:
+        raise ValueError(f"{name!r} is not a batch back-end; choose one of {', '.join(BATCH_BACKENDS)}")
     try:
         return factory(flat, capacity, n_features, **options)
     except TypeError as err:

@@ -5,8 +5,10 @@ A belief is a pytree (a NamedTuple of arrays), so a stack of them over arms
 ``jax.vmap``, ``jax.lax.scan`` and ``jax.jit`` unchanged.
 """
 
-from typing import NamedTuple
+from dataclasses import dataclass, field
+from typing import Callable, NamedTuple
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
@@ -37,6 +39,32 @@ class SampleBelief(NamedTuple):
     """
 
     draws: Array
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class LatentBelief:
+    """Posterior draws of an arm parameter of any model, with the model's outcome logits.
+
+    The belief of a model whose parameter is not the softmax ``Theta``
+    (:mod:`models.contract`): the predictive interface maps each draw to the
+    outcome logits with ``logits`` and integrates over the draws.
+
+    Attributes
+    ----------
+    draws : Array, shape (..., S, P)
+        S equally weighted draws of the arm parameter.
+    logits : callable, static
+        ``(param (P,), context (C,)) -> (F,)``, the model's ``logits``.
+    """
+
+    draws: Array
+    logits: Callable = field(metadata={"static": True})
+
+
+def is_draws(belief) -> bool:
+    """Whether a belief is given by draws (:class:`SampleBelief` or :class:`LatentBelief`)."""
+    return isinstance(belief, (SampleBelief, LatentBelief))
 
 
 def moment_belief(belief: SampleBelief) -> GaussianBelief:

@@ -11,11 +11,16 @@ prior (not by chaining one-observation updates as the online back-end does):
     \qquad \Sigma = \big(\nabla^2 U(\hat\theta)\big)^{-1},
 
 with ``U`` the NumPyro program's potential energy
-(:mod:`inference.model_density`). ``U`` is convex for the softmax arm (a
-log-concave likelihood and a Gaussian prior), so Newton's method with a
-backtracking line search, ``theta <- theta - t H^{-1} grad U`` with
-``t in {1, 1/2, ..., 2^-11}`` the largest that decreases ``U``, converges;
-each solve starts from the previous MAP, so few iterations are needed.
+(:mod:`inference.model_density`). ``U`` is convex for the softmax and
+logistic arms (a log-concave likelihood and a Gaussian prior), so Newton's
+method with a backtracking line search, ``theta <- theta - t H^{-1} grad U``
+with ``t in {1, 1/2, ..., 2^-11}`` the largest that decreases ``U``
+(Armijo), converges; each solve starts from the previous MAP, so few
+iterations are needed. For a model that is not log-concave (a Dirichlet in
+stick-breaking coordinates, a hierarchical prior) ``H`` may be indefinite
+away from the mode: the step then uses ``|H|`` with its eigenvalues clipped
+below at ``1e-8 max |lambda|`` (saddle-free Newton), and so does the
+covariance at the solution.
 """
 
 from typing import NamedTuple
@@ -43,10 +48,22 @@ class BatchLaplaceState(NamedTuple):
     n_iter: Array
 
 
+def _curvature_factor(hess: Array, log_concave: bool) -> Array:
+    """A lower factor ``L`` with ``L L^T = H`` (Cholesky), or ``= |H|`` eigenvalue-clipped when not log-concave."""
+    hess = 0.5 * (hess + hess.T)
+    if log_concave:
+        return jnp.linalg.cholesky(hess)
+    lam, vec = jnp.linalg.eigh(hess)
+    lam = jnp.maximum(jnp.abs(lam), 1e-8 * jnp.max(jnp.abs(lam)))
+    q, r = jnp.linalg.qr((vec * jnp.sqrt(lam)).T)  # H = (V s)(V s)^T = R^T R
+    return r.T * jnp.sign(jnp.diag(r))
+
+
 def newton_map(flat: FlatModel, history: History, start: Array, *, tol: float, max_iter: int):
     """Damped Newton for the MAP of ``U``; returns ``(theta, chol(Hessian), max |grad|, iterations)``."""
     potential = lambda th: flat.potential(th, history)  # noqa: E731
     grad_fn, hess_fn = jax.grad(potential), jax.hessian(potential)
+    factor = lambda h: _curvature_factor(h, flat.log_concave)  # noqa: E731
 
     def cond(carry):
         _, grad, it = carry
@@ -54,8 +71,7 @@ def newton_map(flat: FlatModel, history: History, start: Array, *, tol: float, m
 
     def body(carry):
         theta, grad, it = carry
-        hess = hess_fn(theta)
-        chol = jnp.linalg.cholesky(0.5 * (hess + hess.T))
+        chol = factor(hess_fn(theta))
         direction = -cho_solve((chol, True), grad)
         steps = _STEPS.astype(theta.dtype)
         values = jax.vmap(lambda t: potential(theta + t * direction))(steps)
@@ -65,8 +81,7 @@ def newton_map(flat: FlatModel, history: History, start: Array, *, tol: float, m
         return new, grad_fn(new), it + 1
 
     theta, grad, n_iter = jax.lax.while_loop(cond, body, (start, grad_fn(start), jnp.asarray(0)))
-    hess = hess_fn(theta)
-    return theta, jnp.linalg.cholesky(0.5 * (hess + hess.T)), jnp.max(jnp.abs(grad)), n_iter
+    return theta, factor(hess_fn(theta)), jnp.max(jnp.abs(grad)), n_iter
 
 
 def batch_laplace(flat: FlatModel, capacity: int, n_features: int, *, tol: float | None = None, max_iter: int = 50) -> Backend:
@@ -87,13 +102,13 @@ def batch_laplace(flat: FlatModel, capacity: int, n_features: int, *, tol: float
     """
 
     def init(prior: GaussianBelief) -> BatchLaplaceState:
-        hist = empty_history(capacity, n_features, prior.mean.dtype)
+        hist = empty_history(capacity, n_features, prior.mean.dtype, pooled=flat.pooled)
         zero = jnp.zeros((), prior.mean.dtype)
         return BatchLaplaceState(hist, prior.mean, prior.cov, zero, jnp.zeros((), jnp.int32))
 
-    def update(key, state: BatchLaplaceState, context: Array, outcome: Array) -> BatchLaplaceState:
+    def update(key, state: BatchLaplaceState, context: Array, outcome: Array, arm: Array | None = None) -> BatchLaplaceState:
         del key
-        hist = append(state.history, context, outcome)
+        hist = append(state.history, context, outcome, arm)
         dtype = state.mean.dtype
         tolerance = (1e-9 if jnp.finfo(dtype).bits >= 64 else 1e-4) if tol is None else tol
         theta, chol, grad_norm, n_iter = newton_map(flat, hist, state.mean, tol=tolerance, max_iter=max_iter)

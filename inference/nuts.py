@@ -45,8 +45,8 @@ def run_nuts(flat: FlatModel, key: Array, history: History, position, step_size,
              num_warmup: int, num_samples: int, max_tree_depth: int, target_accept_prob: float = 0.8):
     """Run NUTS on ``history`` from ``position``; return the kept states' fields and the adapted sampler."""
 
-    def potential_fn_gen(contexts, outcomes, mask, count):
-        return lambda theta: flat.potential(theta, History(contexts, outcomes, mask, count))
+    def potential_fn_gen(*fields):
+        return lambda theta: flat.potential(theta, History(*fields))
 
     init_kernel, sample_kernel = hmc(potential_fn_gen=potential_fn_gen, algo="NUTS")
     args = tuple(history)
@@ -104,12 +104,12 @@ def nuts(flat: FlatModel, capacity: int, n_features: int, *, num_warmup: int = 5
         draws = prior.mean + jax.random.normal(jax.random.PRNGKey(0), (num_samples, prior.mean.shape[0]), dtype) @ jnp.linalg.cholesky(prior.cov).T
         zero = jnp.zeros((), dtype)
         return NutsState(
-            empty_history(capacity, n_features, dtype), draws, prior.mean, jnp.asarray(initial_step_size, dtype),
+            empty_history(capacity, n_features, dtype, pooled=flat.pooled), draws, prior.mean, jnp.asarray(initial_step_size, dtype),
             jnp.diag(prior.cov), zero, zero, zero,
         )
 
-    def update(key, state: NutsState, context: Array, outcome: Array) -> NutsState:
-        hist = append(state.history, context, outcome)
+    def update(key, state: NutsState, context: Array, outcome: Array, arm: Array | None = None) -> NutsState:
+        hist = append(state.history, context, outcome, arm)
         draws, diverging, accept, steps, step_size, mass = run_nuts(
             flat, key, hist, state.position, state.step_size, state.inverse_mass,
             num_warmup=num_warmup, num_samples=num_samples, max_tree_depth=max_tree_depth,

@@ -9,7 +9,8 @@ Functions take one arm's belief and context (C,); ``jax.vmap`` them over
 arms. A belief is a :class:`~inference.belief.GaussianBelief` (mean (D,), cov
 (D, D)) or a :class:`~inference.belief.SampleBelief` (draws (S, D)); for the
 latter the logits are the draws' logits, and a Gaussian view of them is their
-moment match.
+moment match. A :class:`~inference.belief.LatentBelief` (draws of any model's
+arm parameter) goes the same way, its logits given by the model's ``logits``.
 """
 
 from typing import NamedTuple
@@ -17,17 +18,24 @@ from typing import NamedTuple
 import jax
 from jax import Array
 
-from inference.belief import SampleBelief
+from inference.belief import LatentBelief, is_draws
 from inference.laplace_mode import OutcomeLaplace, solve_all_outcomes
 from inference.logit_space import LogitGaussian, logit_draws, moment_match, project
 from inference.outcome_integrals.base import OutcomeIntegrals, OutcomeMoments
 from inference.outcome_integrals.laplace import laplace_evidence
 
 
+def draws_logits(belief, context: Array) -> Array:
+    """Logits ``(S, F)`` of every draw of a draws belief at ``context``."""
+    if isinstance(belief, LatentBelief):
+        return jax.vmap(belief.logits, (0, None))(belief.draws, context)
+    return logit_draws(belief, context)
+
+
 def logit_gaussian(belief, context: Array) -> LogitGaussian:
     """The Gaussian of the logits at ``context``: exact for a Gaussian belief, moment-matched for draws."""
-    if isinstance(belief, SampleBelief):
-        return moment_match(logit_draws(belief, context))
+    if is_draws(belief):
+        return moment_match(draws_logits(belief, context))
     return project(belief, context)[0]
 
 
@@ -37,9 +45,9 @@ def sample_logits(key: Array, belief, context: Array, n_samples: int) -> Array:
     For a sample belief the draws are picked uniformly (with replacement) from
     its posterior draws.
     """
-    if isinstance(belief, SampleBelief):
+    if is_draws(belief):
         index = jax.random.randint(key, (n_samples,), 0, belief.draws.shape[-2])
-        return logit_draws(SampleBelief(belief.draws[index]), context)
+        return draws_logits(jax.tree.map(lambda d: d[index], belief), context)
     logit = logit_gaussian(belief, context)
     eps = jax.random.normal(key, (n_samples, logit.mean.shape[0]), dtype=logit.mean.dtype)
     return logit.mean + eps @ logit.chol.T
@@ -52,8 +60,8 @@ def outcome_moments(integrals: OutcomeIntegrals, key: Array, belief, context: Ar
     one (Monte Carlo over the posterior draws), else through the Gaussian
     moment match of its logits.
     """
-    if isinstance(belief, SampleBelief) and integrals.draws is not None:
-        return integrals.draws(logit_draws(belief, context))
+    if is_draws(belief) and integrals.draws is not None:
+        return integrals.draws(draws_logits(belief, context))
     return integrals.gaussian(key, logit_gaussian(belief, context))
 
 

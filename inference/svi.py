@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import optax
 from jax import Array
+from jax.flatten_util import ravel_pytree
 from numpyro.infer import SVI, Trace_ELBO
 from numpyro.infer.autoguide import AutoLowRankMultivariateNormal, AutoMultivariateNormal, AutoNormal
 from numpyro.optim import optax_to_numpyro
@@ -69,8 +70,8 @@ def prior_params(kind: str, flat: FlatModel, prior: GaussianBelief, rank: int) -
         draws = jax.random.normal(jax.random.PRNGKey(0), (prior.mean.shape[0], rank), prior.mean.dtype)
         factor = 0.01 * sd[:, None] * draws / jnp.sqrt(rank)
         return {"auto_loc": prior.mean, "auto_cov_factor": factor, "auto_scale": jnp.sqrt(sd**2 - jnp.sum(factor**2, axis=1))}
-    loc, scale = flat.unravel(prior.mean)[flat.latent], flat.unravel(sd)[flat.latent]
-    return {f"{flat.latent}_auto_loc": loc, f"{flat.latent}_auto_scale": scale}
+    locs, scales = flat.unravel(prior.mean), flat.unravel(sd)
+    return {**{f"{k}_auto_loc": v for k, v in locs.items()}, **{f"{k}_auto_scale": v for k, v in scales.items()}}
 
 
 def guide_gaussian(kind: str, flat: FlatModel, params: dict) -> GaussianBelief:
@@ -81,8 +82,8 @@ def guide_gaussian(kind: str, flat: FlatModel, params: dict) -> GaussianBelief:
     if kind == "lowrank":
         w, d = params["auto_cov_factor"], params["auto_scale"]
         return GaussianBelief(params["auto_loc"], w @ w.T + jnp.diag(d**2))
-    loc = jnp.ravel(params[f"{flat.latent}_auto_loc"])
-    scale = jnp.ravel(params[f"{flat.latent}_auto_scale"])
+    loc = ravel_pytree({k: params[f"{k}_auto_loc"] for k in flat.latent})[0]
+    scale = ravel_pytree({k: params[f"{k}_auto_scale"] for k in flat.latent})[0]
     return GaussianBelief(loc, jnp.diag(scale**2))
 
 
@@ -91,7 +92,7 @@ def fit_guide(flat: FlatModel, kind: str, key: Array, history: History, params: 
     """``num_steps`` SVI steps on ``history`` from ``params``; returns the new parameters and the losses."""
     guide = _make_guide(kind, flat.model, rank)
     svi = SVI(flat.model, guide, optax_to_numpyro(optax.adam(learning_rate)), Trace_ELBO(num_particles=num_particles))
-    args, kwargs = (history.contexts, history.outcomes), {"mask": history.mask}
+    args, kwargs = (history.contexts, history.outcomes), {"mask": history.mask, "arms": history.arms}
     state = svi.init(key, *args, init_params=params, **kwargs)
     state, losses = jax.lax.scan(lambda s, _: svi.update(s, *args, **kwargs), state, None, length=num_steps)
     return svi.get_params(state), losses
@@ -127,10 +128,10 @@ def svi(flat: FlatModel, capacity: int, n_features: int, *, guide: str = "multiv
     def init(prior: GaussianBelief) -> SviState:
         dtype = prior.mean.dtype
         params = prior_params(guide, flat, prior, rank)
-        return SviState(empty_history(capacity, n_features, dtype), params, jnp.zeros((), dtype))
+        return SviState(empty_history(capacity, n_features, dtype, pooled=flat.pooled), params, jnp.zeros((), dtype))
 
-    def update(key, state: SviState, context: Array, outcome: Array) -> SviState:
-        hist = append(state.history, context, outcome)
+    def update(key, state: SviState, context: Array, outcome: Array, arm: Array | None = None) -> SviState:
+        hist = append(state.history, context, outcome, arm)
         params, losses = fit_guide(flat, guide, key, hist, state.params, num_steps=num_steps,
                                    num_particles=num_particles, learning_rate=learning_rate, rank=rank)
         params = jax.tree.map(lambda new, old: new.astype(old.dtype), params, state.params)

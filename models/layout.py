@@ -48,3 +48,9 @@ def augment(contexts: Array) -> Array:
 def logits(theta_matrix: Array, contexts: Array) -> Array:
     """Logits ``z = [x, 1] @ Theta``: ``(..., C + 1, F), (..., C) -> (..., F)``."""
     return jnp.einsum("...c,...cf->...f", augment(contexts), theta_matrix)
+
+
+def flat_logits(theta: Array, context: Array) -> Array:
+    """Logits of one flat ``theta`` (D,) at one context (C,): ``x~ @ Theta`` with ``F = D / (C + 1)``."""
+    n_aug = context.shape[-1] + 1
+    return augment(context) @ jnp.reshape(theta, (n_aug, theta.shape[-1] // n_aug))

@@ -19,7 +19,8 @@ import numpyro
 import numpyro.distributions as dist
 from jax import Array
 
-from models.layout import logits
+from models.contract import ArmModel
+from models.layout import flat_logits, flatten_theta, logits
 
 
 def softmax_arm(
@@ -64,3 +65,17 @@ def softmax_arm(
     z = logits(theta, contexts)
     with numpyro.plate("obs", n_obs), numpyro.handlers.mask(mask=True if mask is None else mask):
         numpyro.sample("outcome", dist.Categorical(logits=z), obs=outcomes)
+
+
+#: The softmax arm under the contract of :mod:`models.contract`.
+SOFTMAX_ARM = ArmModel(
+    name="softmax_arm",
+    program=softmax_arm,
+    latent=("theta",),
+    arm_params=lambda latents: flatten_theta(latents["theta"]),
+    logits=flat_logits,
+    hyperparameters={"prior_mean": 0.5, "prior_var": 5.0},
+    softmax_layout=True,
+    log_concave=True,
+    description="the paper's softmax arm over F labels, Gaussian prior on Theta (C + 1, F)",
+)

@@ -160,7 +160,7 @@ def test_other_guides_fit_and_the_mean_field_one_is_narrower(guide, data, refere
     if guide == "normal":
         assert np.median(np.diag(belief.cov) / np.diag(ref_cov)) < 1.0
     else:  # the low-rank factor grew from its 1 % start: the guide learned correlations
-        start = prior_params("lowrank", flat_model(softmax_arm, {"n_outcomes": F}, (C + 1, F)), prior_belief(C, F), rank=4)
+        start = prior_params("lowrank", flat_model("softmax_arm", C, F), prior_belief(C, F), rank=4)
         assert np.linalg.norm(state.params["auto_cov_factor"]) > 5 * np.linalg.norm(start["auto_cov_factor"])
 
 
@@ -176,7 +176,7 @@ def test_nuts_divergences_are_recorded_not_raised(data):
 
 def test_svi_prior_params_reproduce_the_prior():
     prior = prior_belief(C, F)
-    flat = flat_model(softmax_arm, {"n_outcomes": F}, (C + 1, F))
+    flat = flat_model("softmax_arm", C, F)
     for guide in ("multivariate", "normal", "lowrank"):
         belief = guide_gaussian(guide, flat, prior_params(guide, flat, prior, rank=2))
         np.testing.assert_allclose(belief.mean, prior.mean)

@@ -7,7 +7,6 @@ highest empirical mean (ties uniformly):
 
 from dataclasses import dataclass
 
-
 from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, empirical_means, sample_arm
 
 

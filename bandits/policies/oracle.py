@@ -6,7 +6,6 @@ realised regret. It reads ``view.true_psi``, which only a simulation provides.
 
 from dataclasses import dataclass
 
-
 from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, sample_arm
 
 
