@@ -1,0 +1,263 @@
+"""Any NumPyro arm model: the contract, conformance of every (model x back-end), the Dirichlet oracle, pooling."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import numpyro
+import numpyro.distributions as dist
+import pytest
+from numpyro.infer import MCMC, NUTS
+
+from bandits import Agent
+from bandits.efe import METHODS, expected_free_energy
+from bandits.instance import synthetic_instance
+from evaluation.experiment import run_scenario
+from inference import get_backend
+from inference.arms import arm_beliefs
+from inference.belief import GaussianBelief, LatentBelief, SampleBelief
+from inference.outcome_integrals import get_integrals
+from inference.predictive import outcome_moments, sample_outcome_probs
+from models import (
+    DIRICHLET_ARM,
+    ArmModel,
+    ModelContractError,
+    available_models,
+    check_model,
+    get_model,
+    hierarchical_softmax,
+    register_model,
+)
+from models.dirichlet_arm import exact_efe
+from models.layout import augment
+
+BATCH = ("laplace-batch", "nuts", "vi")
+FAST = {"nuts": {"num_warmup": 30, "num_samples": 40, "max_tree_depth": 4}, "vi": {"num_steps": 40}, "laplace-batch": {}}
+
+
+# --- the contract ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["softmax_arm", "logistic_arm", "dirichlet_arm", "hierarchical_softmax"])
+def test_registered_models_pass_the_contract(name):
+    assert name in available_models()
+    check_model(get_model(name))
+
+
+def _good_program(contexts, outcomes=None, *, n_outcomes, scale=1.0, mask=None):
+    w = numpyro.sample("w", dist.Normal(0.0, scale).expand((contexts.shape[1] + 1, n_outcomes)).to_event(2))
+    with numpyro.plate("obs", contexts.shape[0]), numpyro.handlers.mask(mask=True if mask is None else mask):
+        numpyro.sample("outcome", dist.Categorical(logits=augment(contexts) @ w), obs=outcomes)
+
+
+def _logits(param, context):
+    n_aug = context.shape[0] + 1
+    return augment(context) @ param.reshape(n_aug, -1)
+
+
+GOOD = ArmModel("test_good", _good_program, ("w",), lambda l: l["w"].ravel(), _logits, {"scale": 1.0})
+
+
+def test_a_new_model_registers_and_runs():
+    model = register_model(GOOD, replace=True)
+    ab = arm_beliefs("laplace-batch", n_arms=2, n_features=2, n_labels=3, capacity=4, model=model)
+    state = ab.update(jax.random.PRNGKey(0), ab.init(), 1, jnp.array([0.5, -1.0]), jnp.asarray(2))
+    assert isinstance(ab.beliefs(state), LatentBelief)
+    with pytest.raises(ValueError, match="no hyperparameter prior_scale"):
+        arm_beliefs("laplace-batch", n_arms=2, n_features=2, n_labels=3, capacity=4, model=model,
+                    model_options={"prior_scale": 2.0})
+
+
+def _no_mask(contexts, outcomes=None, *, n_outcomes, scale=1.0, mask=None):
+    w = numpyro.sample("w", dist.Normal(0.0, scale).expand((contexts.shape[1] + 1, n_outcomes)).to_event(2))
+    with numpyro.plate("obs", contexts.shape[0]):
+        numpyro.sample("outcome", dist.Categorical(logits=augment(contexts) @ w), obs=outcomes)
+
+
+def _extra_site(contexts, outcomes=None, *, n_outcomes, scale=1.0, mask=None):
+    numpyro.sample("noise", dist.Normal(0.0, 1.0))
+    _good_program(contexts, outcomes, n_outcomes=n_outcomes, scale=scale, mask=mask)
+
+
+@pytest.mark.parametrize("broken, message", [
+    (GOOD._replace(latent=("theta",)), "no sample site 'theta'"),
+    (GOOD._replace(program=_extra_site), "noise are latent but not listed"),
+    (GOOD._replace(logits=lambda p, x: 2.0 * _logits(p, x)), "differs from the 'outcome' site's probabilities"),
+    (GOOD._replace(program=_no_mask), "mask False must add zero log-likelihood"),
+    (GOOD._replace(arm_params=lambda l: l["w"]), "arm_params must return \\(P,\\)"),
+    (GOOD._replace(hyperparameters={"width": 1.0}), "does not run as program"),
+    (GOOD._replace(logits=lambda p, x: p[:2]), "logits must return"),
+])
+def test_contract_violations_are_named(broken, message):
+    with pytest.raises(ModelContractError, match=message):
+        register_model(broken._replace(name="test_broken"))
+    assert "test_broken" not in available_models()
+
+
+def test_unknown_model_and_online_laplace_refusal():
+    with pytest.raises(ValueError, match="unknown model 'nope'; registered: softmax_arm"):
+        get_model("nope")
+    with pytest.raises(ValueError, match="has no online update"):
+        get_backend("laplace", model="dirichlet_arm")
+    with pytest.raises(ValueError, match="has no online update"):
+        arm_beliefs("laplace", n_arms=2, n_features=1, n_labels=3, model="logistic_arm")
+    with pytest.warns(UserWarning, match="no online update; using back-end 'laplace-batch'"):
+        agent = Agent(2, 1, ["a", "b", "c"], model="dirichlet_arm", capacity=4)
+    assert agent.backend_name == "laplace-batch"
+
+
+# --- conformance: every model with every back-end ----------------------------------------------
+
+
+@pytest.mark.parametrize("backend", BATCH)
+@pytest.mark.parametrize("name", ["softmax_arm", "logistic_arm", "dirichlet_arm", "hierarchical_softmax"])
+def test_every_model_runs_with_every_batch_backend(name, backend):
+    """Updates run; beliefs, EFE (every approximation), Thompson draws and diagnostics are finite with the stated shapes."""
+    n_arms, n_features, n_labels = 3, 2, 3
+    ab = arm_beliefs(backend, n_arms=n_arms, n_features=n_features, n_labels=n_labels, capacity=6, model=name,
+                     **FAST[backend])
+    rng = np.random.default_rng(0)
+    update = jax.jit(ab.update)
+    state = ab.init()
+    for i in range(4):
+        state = update(jax.random.PRNGKey(i), state, i % n_arms, jnp.asarray(rng.normal(size=n_features)),
+                       jnp.asarray(i % ab.n_outcomes))
+    beliefs = ab.beliefs(state)
+    model = get_model(name)
+    expected_type = GaussianBelief if name == "softmax_arm" and backend != "nuts" else (
+        SampleBelief if model.softmax_layout else LatentBelief)
+    assert isinstance(beliefs, expected_type)
+    assert all(leaf.shape[0] == n_arms for leaf in jax.tree.leaves(beliefs))
+    assert ab.n_outcomes == (2 if name == "logistic_arm" else n_labels)
+    contexts = jnp.asarray(rng.normal(size=(n_arms, n_features)))
+    preference = jnp.full((ab.n_outcomes,), 1.0 / ab.n_outcomes)
+    for method in METHODS:
+        efe = expected_free_energy(beliefs, contexts, preference, method=method, key=jax.random.PRNGKey(1))
+        assert efe.G.shape == (n_arms,) and bool(jnp.all(jnp.isfinite(efe.G))), (method, efe.G)
+        np.testing.assert_allclose(jnp.sum(efe.q, -1), 1.0, atol=1e-9)
+    probs = jax.vmap(lambda b, x: sample_outcome_probs(jax.random.PRNGKey(2), b, x, 5))(beliefs, contexts)
+    assert probs.shape == (n_arms, 5, ab.n_outcomes) and bool(jnp.all(jnp.isfinite(probs)))
+    assert all(np.isfinite(float(v)) for v in ab.diagnostics(state, 0).values())
+
+
+@pytest.mark.parametrize("name", ["logistic_arm", "dirichlet_arm", "hierarchical_softmax"])
+def test_models_run_through_the_runner_and_the_agent(name, tmp_path):
+    """A tiny experiment (a belief policy and a count policy) and an Agent that decides, observes, saves and loads exactly."""
+    inst = synthetic_instance(0, n_arms=3, n_features=2, n_pixels=40)
+    ds = run_scenario("dynamic", policies="aif,ucb", n_runs=2, n_steps=4, instance=inst, progress=False,
+                      backend="laplace-batch", model=name, efe="mc")
+    assert np.all(np.isfinite(ds["cumulative_regret"].values))
+    assert np.isfinite(ds["backend_grad_norm"].sel(policy="aif").values).all()
+    assert '"model": "%s"' % name in ds.attrs["config"]
+    agent = Agent(3, 2, ["a", "b", "c", "d"], policy="aif", preference="c", backend="laplace-batch", model=name,
+                  capacity=8)
+    x = np.random.default_rng(0).normal(size=(3, 2))
+    for i in range(3):
+        arm = agent.decide(jax.random.PRNGKey(i), x)
+        agent.observe(arm, x[arm], 2)
+    path = tmp_path / "agent.nc"
+    agent.save(path)
+    back = Agent.load(path)
+    assert back.model.name == name
+    for a, b in zip(jax.tree.leaves(agent.state), jax.tree.leaves(back.state)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    if name == "logistic_arm":  # label 2 was the target: the model saw hits
+        assert np.asarray(agent.state.history.outcomes)[np.asarray(agent.state.history.mask)].tolist() == [1, 1, 1]
+    if name == "hierarchical_softmax":  # one joint history of every arm's observations
+        assert int(agent.state.history.count) == 3
+
+
+# --- the Dirichlet oracle ----------------------------------------------------------------------
+
+#: Worst |G - G_exact| / G_exact over the two count vectors below, measured with the back-ends' defaults
+#: (F = 3, alpha = 1, preference (0.1, 0.2, 0.7)); budgets about 1.5x with a floor of 0.01.
+#: laplace-batch: laplace 0.043, mc 0.044, unscented 0.041, probit 0.044, laplace-bridge 0.009
+#: nuts:          laplace 0.022, mc 0.027, unscented 0.024, probit 0.065, laplace-bridge 0.089
+#: vi:            laplace 0.007, mc 0.002, unscented 0.008, probit 0.027, laplace-bridge 0.146
+ORACLE_BUDGET = {
+    "laplace-batch": {"laplace": 0.065, "mc": 0.066, "unscented": 0.062, "probit": 0.066, "laplace-bridge": 0.015},
+    "nuts": {"laplace": 0.035, "mc": 0.04, "unscented": 0.036, "probit": 0.1, "laplace-bridge": 0.135},
+    "vi": {"laplace": 0.011, "mc": 0.01, "unscented": 0.012, "probit": 0.04, "laplace-bridge": 0.22},
+}
+#: Worst error of the posterior mean of p, measured 0.022 (laplace-batch), 0.033 (nuts), 0.014 (vi).
+MEAN_BUDGET = {"laplace-batch": 0.033, "nuts": 0.05, "vi": 0.021}
+
+
+@pytest.mark.parametrize("backend", BATCH)
+def test_dirichlet_oracle_posterior_and_efe(backend):
+    """Posterior mean and EFE under every approximation against the closed form Dir(alpha + n)."""
+    preference = jnp.array([0.1, 0.2, 0.7])
+    ab = arm_beliefs(backend, n_arms=1, n_features=1, n_labels=3, capacity=32, model=DIRICHLET_ARM)
+    update = jax.jit(ab.update)
+    for counts in ([6, 2, 1], [2, 3, 15]):
+        outcomes = np.repeat(np.arange(3), counts)
+        np.random.default_rng(0).shuffle(outcomes)
+        g_exact, q_exact, _ = exact_efe(jnp.array(counts), jnp.log(preference))
+        state = ab.init()
+        for i, o in enumerate(outcomes):
+            state = update(jax.random.PRNGKey(i), state, 0, jnp.zeros(1), jnp.asarray(o))
+        belief = ab.beliefs(state)
+        mean_err = float(jnp.max(jnp.abs(jnp.mean(belief.draws[0], 0) - q_exact)))
+        assert mean_err < MEAN_BUDGET[backend], (counts, mean_err)
+        for method in METHODS:
+            g = expected_free_energy(belief, jnp.zeros((1, 1)), preference, method=method, key=jax.random.PRNGKey(1)).G[0]
+            err = float(abs(g - g_exact) / g_exact)
+            assert err < ORACLE_BUDGET[backend][method], (counts, method, err)
+
+
+def test_dirichlet_exact_efe_against_monte_carlo():
+    """The closed form itself, against 400k draws of Dir(alpha + n) (MC se about 1e-3)."""
+    a = np.array([7.0, 3.0, 2.0])
+    p = np.random.default_rng(0).dirichlet(a, size=400_000)
+    log_pref = np.log([0.1, 0.2, 0.7])
+    q = p.mean(0)
+    g_mc = np.sum(q * (np.log(q) - log_pref)) + np.mean(-np.sum(p * np.log(p), 1))
+    g, q_exact, _ = exact_efe(jnp.array([6, 2, 1]), jnp.asarray(log_pref))
+    np.testing.assert_allclose(q_exact, q, atol=3e-3)
+    assert abs(float(g) - g_mc) < 3e-3
+
+
+# --- pooling -----------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def pooling_case():
+    """K = 3 sites, C = 1, F = 2; 30 observations of outcome 1 at site 0 only; the reference is NumPyro's own NUTS."""
+    n_arms, n_obs = 3, 30
+    xs = np.random.default_rng(0).normal(size=(n_obs, 1))
+    mcmc = MCMC(NUTS(hierarchical_softmax), num_warmup=1000, num_samples=2000, num_chains=4, chain_method="vectorized",
+                progress_bar=False)
+    mcmc.run(jax.random.PRNGKey(0), jnp.asarray(xs), jnp.ones(n_obs, jnp.int32), arms=jnp.zeros(n_obs, jnp.int32),
+             n_arms=n_arms, n_outcomes=2)
+    s = mcmc.get_samples()
+    theta_1 = s["mean"] + s["tau"][:, None, None] * s["eta"][:, 1]  # site 1, (S, C + 1, F)
+    reference = float(jnp.mean(jax.nn.softmax(theta_1[:, -1], -1)[:, 1]))  # context 0: the bias row
+    return xs, reference
+
+
+#: |q - q_ref| of site 1 measured 0.099 (laplace-batch), 0.068 (nuts, 100 draws), 0.015 (vi).
+POOL_BUDGET = {"laplace-batch": 0.13, "nuts": 0.1, "vi": 0.03}
+
+
+@pytest.mark.parametrize("backend", BATCH)
+def test_hierarchical_model_pools_sites(pooling_case, backend):
+    """Data at site 0 moves site 1's predictive (towards the reference); the unpooled softmax arm's stays at its prior."""
+    xs, reference = pooling_case
+    mc = get_integrals("mc")
+    x0 = jnp.zeros(1)
+    moved = {}
+    for name in ("softmax_arm", "hierarchical_softmax"):
+        ab = arm_beliefs(backend, n_arms=3, n_features=1, n_labels=2, capacity=30, model=name)
+        update = jax.jit(ab.update)
+        state = prior = ab.init()
+        for i in range(len(xs)):
+            state = update(jax.random.PRNGKey(i), state, 0, jnp.asarray(xs[i]), jnp.asarray(1))
+
+        def q(s):
+            return float(outcome_moments(mc, jax.random.PRNGKey(0), jax.tree.map(lambda a: a[1], ab.beliefs(s)), x0).q[1])
+
+        moved[name] = (q(prior), q(state))
+    before, after = moved["softmax_arm"]
+    assert after == pytest.approx(before, abs=1e-12)
+    before, after = moved["hierarchical_softmax"]
+    assert before == pytest.approx(0.5, abs=0.03) and reference > 0.9
+    assert abs(after - reference) < POOL_BUDGET[backend], (after, reference)
