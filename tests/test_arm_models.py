@@ -169,13 +169,14 @@ def test_models_run_through_the_runner_and_the_agent(name, tmp_path):
 # --- the Dirichlet oracle ----------------------------------------------------------------------
 
 #: Worst |G - G_exact| / G_exact over the two count vectors below, measured with the back-ends' defaults
-#: (F = 3, alpha = 1, preference (0.1, 0.2, 0.7)); budgets about 1.5x with a floor of 0.01.
+#: (F = 3, alpha = 1, preference (0.1, 0.2, 0.7)); budgets about 1.5x with a floor of 0.01 (NUTS: its 100 draws
+#: give a Monte Carlo error of 0.03 in the notebook 06 run with another buffer size, so about 2x).
 #: laplace-batch: laplace 0.043, mc 0.044, unscented 0.041, probit 0.044, laplace-bridge 0.009
 #: nuts:          laplace 0.022, mc 0.027, unscented 0.024, probit 0.065, laplace-bridge 0.089
 #: vi:            laplace 0.007, mc 0.002, unscented 0.008, probit 0.027, laplace-bridge 0.146
 ORACLE_BUDGET = {
     "laplace-batch": {"laplace": 0.065, "mc": 0.066, "unscented": 0.062, "probit": 0.066, "laplace-bridge": 0.015},
-    "nuts": {"laplace": 0.035, "mc": 0.04, "unscented": 0.036, "probit": 0.1, "laplace-bridge": 0.135},
+    "nuts": {"laplace": 0.06, "mc": 0.06, "unscented": 0.06, "probit": 0.12, "laplace-bridge": 0.15},  # 100 draws: MC noise
     "vi": {"laplace": 0.011, "mc": 0.01, "unscented": 0.012, "probit": 0.04, "laplace-bridge": 0.22},
 }
 #: Worst error of the posterior mean of p, measured 0.022 (laplace-batch), 0.033 (nuts), 0.014 (vi).
