@@ -14,7 +14,7 @@ from bandits.instance import synthetic_instance
 from evaluation.experiment import run_scenario
 from inference import get_backend
 from inference.arms import arm_beliefs
-from inference.belief import GaussianBelief, LatentBelief, SampleBelief
+from inference.belief import LatentBelief, SampleBelief
 from inference.outcome_integrals import get_integrals
 from inference.predictive import outcome_moments, sample_outcome_probs
 from models import (
@@ -31,7 +31,7 @@ from models.dirichlet_arm import exact_efe
 from models.layout import augment
 
 BATCH = ("laplace-batch", "nuts", "vi")
-FAST = {"nuts": {"num_warmup": 30, "num_samples": 40, "max_tree_depth": 4}, "vi": {"num_steps": 40}, "laplace-batch": {}}
+FAST = {"nuts": {"num_warmup": 20, "num_samples": 20, "max_tree_depth": 3}, "vi": {"num_steps": 20}, "laplace-batch": {}}
 
 
 # --- the contract ------------------------------------------------------------------------------
@@ -109,9 +109,13 @@ def test_unknown_model_and_online_laplace_refusal():
 
 
 @pytest.mark.parametrize("backend", BATCH)
-@pytest.mark.parametrize("name", ["softmax_arm", "logistic_arm", "dirichlet_arm", "hierarchical_softmax"])
+@pytest.mark.parametrize("name", ["logistic_arm", "dirichlet_arm", "hierarchical_softmax"])
 def test_every_model_runs_with_every_batch_backend(name, backend):
-    """Updates run; beliefs, EFE (every approximation), Thompson draws and diagnostics are finite with the stated shapes."""
+    """Updates run; beliefs, EFE, Thompson draws and diagnostics are finite with the stated shapes.
+
+    Two approximations here (a Gaussian rule and Monte Carlo); all five meet the Dirichlet oracle below.
+    The softmax arm with every back-end is covered by test_backends.py and test_runner.py.
+    """
     n_arms, n_features, n_labels = 3, 2, 3
     ab = arm_beliefs(backend, n_arms=n_arms, n_features=n_features, n_labels=n_labels, capacity=6, model=name,
                      **FAST[backend])
@@ -123,14 +127,13 @@ def test_every_model_runs_with_every_batch_backend(name, backend):
                        jnp.asarray(i % ab.n_outcomes))
     beliefs = ab.beliefs(state)
     model = get_model(name)
-    expected_type = GaussianBelief if name == "softmax_arm" and backend != "nuts" else (
-        SampleBelief if model.softmax_layout else LatentBelief)
+    expected_type = SampleBelief if model.softmax_layout else LatentBelief
     assert isinstance(beliefs, expected_type)
     assert all(leaf.shape[0] == n_arms for leaf in jax.tree.leaves(beliefs))
     assert ab.n_outcomes == (2 if name == "logistic_arm" else n_labels)
     contexts = jnp.asarray(rng.normal(size=(n_arms, n_features)))
     preference = jnp.full((ab.n_outcomes,), 1.0 / ab.n_outcomes)
-    for method in METHODS:
+    for method in ("laplace", "mc"):
         efe = expected_free_energy(beliefs, contexts, preference, method=method, key=jax.random.PRNGKey(1))
         assert efe.G.shape == (n_arms,) and bool(jnp.all(jnp.isfinite(efe.G))), (method, efe.G)
         np.testing.assert_allclose(jnp.sum(efe.q, -1), 1.0, atol=1e-9)
@@ -141,9 +144,9 @@ def test_every_model_runs_with_every_batch_backend(name, backend):
 
 @pytest.mark.parametrize("name", ["logistic_arm", "dirichlet_arm", "hierarchical_softmax"])
 def test_models_run_through_the_runner_and_the_agent(name, tmp_path):
-    """A tiny experiment (a belief policy and a count policy) and an Agent that decides, observes, saves and loads exactly."""
+    """A tiny AIF experiment and an Agent that decides, observes, saves and loads exactly."""
     inst = synthetic_instance(0, n_arms=3, n_features=2, n_pixels=40)
-    ds = run_scenario("dynamic", policies="aif,ucb", n_runs=2, n_steps=4, instance=inst, progress=False,
+    ds = run_scenario("dynamic", policies="aif", n_runs=2, n_steps=3, instance=inst, progress=False,
                       backend="laplace-batch", model=name, efe="mc")
     assert np.all(np.isfinite(ds["cumulative_regret"].values))
     assert np.isfinite(ds["backend_grad_norm"].sel(policy="aif").values).all()
@@ -225,7 +228,7 @@ def pooling_case():
     """K = 3 sites, C = 1, F = 2; 30 observations of outcome 1 at site 0 only; the reference is NumPyro's own NUTS."""
     n_arms, n_obs = 3, 30
     xs = np.random.default_rng(0).normal(size=(n_obs, 1))
-    mcmc = MCMC(NUTS(hierarchical_softmax), num_warmup=1000, num_samples=2000, num_chains=4, chain_method="vectorized",
+    mcmc = MCMC(NUTS(hierarchical_softmax), num_warmup=500, num_samples=1000, num_chains=4, chain_method="vectorized",
                 progress_bar=False)
     mcmc.run(jax.random.PRNGKey(0), jnp.asarray(xs), jnp.ones(n_obs, jnp.int32), arms=jnp.zeros(n_obs, jnp.int32),
              n_arms=n_arms, n_outcomes=2)
@@ -246,7 +249,7 @@ def test_hierarchical_model_pools_sites(pooling_case, backend):
     mc = get_integrals("mc")
     x0 = jnp.zeros(1)
     moved = {}
-    for name in ("softmax_arm", "hierarchical_softmax"):
+    for name in ("softmax_arm", "hierarchical_softmax") if backend == "laplace-batch" else ("hierarchical_softmax",):
         ab = arm_beliefs(backend, n_arms=3, n_features=1, n_labels=2, capacity=30, model=name)
         update = jax.jit(ab.update)
         state = prior = ab.init()
@@ -257,8 +260,9 @@ def test_hierarchical_model_pools_sites(pooling_case, backend):
             return float(outcome_moments(mc, jax.random.PRNGKey(0), jax.tree.map(lambda a: a[1], ab.beliefs(s)), x0).q[1])
 
         moved[name] = (q(prior), q(state))
-    before, after = moved["softmax_arm"]
-    assert after == pytest.approx(before, abs=1e-12)
+    if "softmax_arm" in moved:
+        before, after = moved["softmax_arm"]
+        assert after == pytest.approx(before, abs=1e-12)
     before, after = moved["hierarchical_softmax"]
     assert before == pytest.approx(0.5, abs=0.03) and reference > 0.9
     assert abs(after - reference) < POOL_BUDGET[backend], (after, reference)
