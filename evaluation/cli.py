@@ -152,7 +152,11 @@ def build_parser() -> argparse.ArgumentParser:
     efe.add_argument("--instance", default="cuprite", help="cuprite (default), gaussian, or an instance file")
     efe.add_argument("--runs", type=int, default=2, help="trajectories (default: 2)")
     efe.add_argument("--state-steps", default="5,20,50", help="steps at which states are taken (default: 5,20,50)")
-    efe.add_argument("--backends", default="laplace,laplace-batch,nuts,vi", help="back-ends to compare (default: all four)")
+    efe.add_argument("--backends", default=None,
+                     help="back-ends to compare (default: all four; the three batch ones for a model other than softmax_arm)")
+    efe.add_argument("--model", default="softmax_arm",
+                     help="arm model with one parameter per arm: softmax_arm (default), logistic_arm, dirichlet_arm, or a registered one")
+    efe.add_argument("--model-option", action="append", default=[], metavar="KEY=VALUE", help="a hyperparameter of the model, repeatable")
     efe.add_argument("--approximations", default="laplace,mc,unscented,probit,laplace-bridge", help="EFE approximations (default: all five)")
     efe.add_argument("--reference-draws", type=int, default=500, help="reference NUTS draws per chain, 2 chains (default: 500)")
     efe.add_argument("--regret-runs", type=int, default=10, help="runs of the experiment each pair drives, 0 to skip (default: 10)")
@@ -393,8 +397,12 @@ def _analyze_efe(args) -> int:
         sizes = dict(n_runs=1, state_steps=(3, 10), reference_draws=200, reference_warmup=150, regret_runs=2, regret_steps=6,
                      backend_options={"nuts": {"num_warmup": 50, "num_samples": 100}, "vi": {"num_steps": 200}},
                      runner_options={"nuts": {"num_warmup": 10, "num_samples": 20}, "vi": {"num_steps": 20}})
-    config = AnalysisConfig(scenario=args.scenario, backends=names(args.backends), approximations=names(args.approximations),
-                            seed=args.seed, **sizes)
+    from inference.backend import BATCH_BACKENDS, default_backend
+
+    backends = args.backends or ",".join(("laplace",) * (default_backend(args.model) == "laplace") + BATCH_BACKENDS)
+    config = AnalysisConfig(scenario=args.scenario, backends=names(backends), approximations=names(args.approximations),
+                            seed=args.seed, model=args.model, model_options=parse_options(args.model_option, "--model-option"),
+                            **sizes)
     t0 = time.perf_counter()
     instance = _instance(args.instance)
     ds = analyze_efe(instance, config, progress=not args.quiet)

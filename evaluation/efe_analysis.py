@@ -1,7 +1,11 @@
 """How the approximation choice changes EFE, decisions and regret: the analysis behind ``aif-cmab analyze-efe``.
 
-1. **States.** The AIF agent (online Laplace, the paper's) runs real
-   trajectories of a scenario; at chosen steps the state is each arm's history
+Any registered arm model with one parameter per arm (``model``; the softmax
+arm by default) goes through the same steps, its latent in the unconstrained
+space of its sites.
+
+1. **States.** The AIF agent (online Laplace, the paper's; batch Laplace for
+   a model without an online update) runs real trajectories of a scenario; at chosen steps the state is each arm's history
    so far, the contexts the sites show and the preference.
 2. **Beliefs.** Every back-end computes its belief from the same histories:
    the online Laplace replays its updates; the batch back-ends condition on the
@@ -37,14 +41,16 @@ from tqdm.auto import tqdm
 
 from bandits.efe import METHODS, all_arms_efe
 from bandits.policies import ActiveInference
-from inference.backend import BATCH_BACKENDS, check_backend, get_backend
+from inference.arms import param_belief
+from inference.backend import BATCH_BACKENDS, check_backend, default_backend, get_backend, model_hyperparameters
 from inference.belief import GaussianBelief, SampleBelief, prior_belief
 from inference.history import History
 from inference.laplace import online_laplace
-from inference.model_density import flat_model
+from inference.model_density import flat_model, moment_prior
 from inference.nuts import run_nuts
 from inference.outcome_integrals import get_integrals, moments_from_draws
-from inference.predictive import logit_draws
+from inference.predictive import draws_logits
+from models import code_outcome, code_preference, get_model
 
 #: Options of the batch back-ends when they refit a state from the prior.
 ANALYSIS_OPTIONS = {"nuts": {"num_warmup": 200, "num_samples": 200}, "vi": {"num_steps": 1000}}
@@ -67,6 +73,8 @@ class AnalysisConfig:
     seed : PRNG seed.
     backend_options : back-end -> options for the refits (default :data:`ANALYSIS_OPTIONS`).
     runner_options : back-end -> options in the regret runs (the runner's defaults when empty).
+    model : a registered arm model with one parameter per arm.
+    model_options : further hyperparameters of its program.
     """
 
     scenario: str = "dynamic"
@@ -84,10 +92,17 @@ class AnalysisConfig:
     seed: int = 0
     backend_options: dict = field(default_factory=lambda: dict(ANALYSIS_OPTIONS))
     runner_options: dict = field(default_factory=dict)
+    model: str = "softmax_arm"
+    model_options: dict = field(default_factory=dict)
 
     def __post_init__(self):
         for name in self.backends:
             check_backend(name)
+        model = get_model(self.model)
+        if model.pooled:
+            raise ValueError(f"the analysis refits each arm on its own history; the pooled model {model.name!r} has one joint belief")
+        if "laplace" in self.backends and model.name != "softmax_arm":
+            raise ValueError(f"model {model.name!r} has no online update: leave 'laplace' out of the back-ends")
         for name in self.approximations:
             get_integrals(name)
         if not self.backends or not self.approximations:
@@ -113,15 +128,23 @@ class States(NamedTuple):
 
 
 def collect_states(instance, scenario, config: AnalysisConfig) -> States:
-    """Run AIF (online Laplace) on ``scenario`` and cut the trajectories at ``config.state_steps``."""
+    """Run AIF (the model's default back-end) on ``scenario`` and cut the trajectories at ``config.state_steps``.
+
+    The histories hold the outcomes as the program sees them (hits and misses
+    of the target of their step for a binary model), and the preference is
+    over those outcomes.
+    """
     from evaluation.runner import ExperimentConfig, run_experiment
 
     n_steps = max(config.state_steps) + 1
     preferences, targets = scenario.schedule(instance, n_steps)
+    model = get_model(config.model)
     exp = ExperimentConfig(n_runs=config.n_runs, n_steps=n_steps, mode=scenario.mode, seed=config.seed,
-                           prior_mean=scenario.prior_mean, prior_var=scenario.prior_var)
+                           prior_mean=scenario.prior_mean, prior_var=scenario.prior_var, backend=default_backend(model),
+                           model=model.name, model_options=config.model_options)
     draws, results = run_experiment(instance, {"aif": ActiveInference(config.gamma)}, preferences, targets, exp, progress=False)
-    choice, observed = results["aif"].choice, results["aif"].outcome
+    choice = results["aif"].choice
+    observed = np.asarray(code_outcome(model, jnp.asarray(results["aif"].outcome), jnp.asarray(targets)[None]))
     contexts_all = np.asarray(draws.contexts)  # (R, T, K, C)
     n_arms, n_features = contexts_all.shape[2:]
     cap = max(config.state_steps)
@@ -139,7 +162,7 @@ def collect_states(instance, scenario, config: AnalysisConfig) -> States:
     return States(
         history,
         np.stack([contexts_all[r, t] for r, t in rows]),
-        np.stack([preferences[t] for _, t in rows]),
+        np.stack([np.asarray(code_preference(model, jnp.asarray(preferences[t]), int(targets[t]))) for _, t in rows]),
         np.array([r for r, _ in rows]),
         np.array([t for _, t in rows]),
     )
@@ -152,15 +175,29 @@ def _map_states(fn, histories: History, key):
     return jax.jit(jax.vmap(jax.vmap(fn)))(keys, histories)
 
 
+def _model_parts(config: AnalysisConfig, n_features: int, n_labels: int, prior_mean: float, prior_var: float, dtype=None):
+    """``(model, flat, n_outcomes, hyperparameters)`` of the analysis' model."""
+    model = get_model(config.model)
+    hyper = model_hyperparameters(model, prior_mean, prior_var, config.model_options)
+    n_out = model.n_model_outcomes(n_labels)
+    return model, flat_model(model, n_features, n_out, dtype=dtype, **hyper), n_out, hyper
+
+
 def fit_beliefs(name: str, histories: History, prior: GaussianBelief, key, options: dict | None = None,
-                prior_mean: float = 0.5, prior_var: float = 5.0):
+                prior_mean: float = 0.5, prior_var: float = 5.0, config: AnalysisConfig | None = None,
+                n_outcomes: int | None = None):
     """Belief of back-end ``name`` on every (state, arm) history (stacked over state, arm).
 
-    ``prior`` starts the online Laplace; ``prior_mean, prior_var`` are the same
-    prior for the NumPyro program of the batch back-ends.
+    ``prior`` starts the online Laplace and the batch back-ends;
+    ``prior_mean, prior_var`` are the NumPyro program's. With a ``config``
+    whose model is not the softmax arm, ``n_outcomes`` is the number the
+    program sees, and the beliefs are over each arm's parameter
+    (:func:`inference.arms.param_belief`).
     """
     cap, n_features = histories.contexts.shape[-2:]
-    n_outcomes = prior.mean.shape[-1] // (n_features + 1)
+    config = config or AnalysisConfig(backends=(name,))
+    if config.model == "softmax_arm":
+        n_outcomes = prior.mean.shape[-1] // (n_features + 1)
     if name == "laplace":
         backend = online_laplace()
 
@@ -174,8 +211,11 @@ def fit_beliefs(name: str, histories: History, prior: GaussianBelief, key, optio
             return backend.belief(state)
 
         return _map_states(fn, histories, key)
-    backend = get_backend(name, n_features=n_features, n_outcomes=n_outcomes, capacity=cap,
-                          prior_mean=prior_mean, prior_var=prior_var, **(options or {}))
+    model, flat, _, hyper = _model_parts(config, n_features, n_outcomes, prior_mean, prior_var, prior.mean.dtype)
+    n_out = model.n_model_outcomes(n_outcomes)
+    backend = get_backend(name, n_features=n_features, n_outcomes=n_out, capacity=cap, model=model,
+                          prior_mean=prior_mean, prior_var=prior_var, model_options=config.model_options, **(options or {}))
+    to_belief = (lambda b: b) if model.name == "softmax_arm" else param_belief(flat, model, 512, prior.mean.dtype)
 
     def fn(k, hist):
         start = backend.init(prior)
@@ -183,16 +223,18 @@ def fit_beliefs(name: str, histories: History, prior: GaussianBelief, key, optio
         previous = History(hist.contexts, hist.outcomes, hist.mask & (jnp.arange(cap) < last), last)
         new = backend.update(k, start._replace(history=previous), hist.contexts[last], hist.outcomes[last])
         state = jax.tree.map(lambda a, b: jnp.where(hist.count > 0, a, b), new, start)
-        return backend.belief(state)
+        return to_belief(backend.belief(state))
 
     return _map_states(fn, histories, key)
 
 
-def reference_draws(histories: History, prior: GaussianBelief, key, config: AnalysisConfig, prior_mean=0.5, prior_var=5.0):
-    """Long NUTS draws per (state, arm): ``(S, K, chains, draws, D)``."""
+def reference_draws(histories: History, prior: GaussianBelief, key, config: AnalysisConfig, prior_mean=0.5, prior_var=5.0,
+                    n_outcomes: int | None = None):
+    """Long NUTS draws per (state, arm) of the (unconstrained) latent: ``(S, K, chains, draws, D)``."""
     n_features = histories.contexts.shape[-1]
-    n_outcomes = prior.mean.shape[-1] // (n_features + 1)
-    flat = flat_model("softmax_arm", n_features, n_outcomes, prior_mean=prior_mean, prior_var=prior_var)
+    if config.model == "softmax_arm":
+        n_outcomes = prior.mean.shape[-1] // (n_features + 1)
+    _, flat, _, _ = _model_parts(config, n_features, n_outcomes, prior_mean, prior_var, prior.mean.dtype)
 
     def chain(k, hist):
         k_init, k_run = jax.random.split(k)
@@ -206,11 +248,14 @@ def reference_draws(histories: History, prior: GaussianBelief, key, config: Anal
     return _map_states(fn, histories, key)
 
 
-def _reference_efe(draws, contexts, log_pref):
-    """MC EFE over the reference draws, with the standard error of G (per-draw terms, iid approximation)."""
+def _reference_efe(draws, contexts, log_pref, to_belief=lambda b: b):
+    """MC EFE over the reference draws, with the standard error of G (per-draw terms, iid approximation).
+
+    ``to_belief`` maps a :class:`SampleBelief` of latent draws to the arm's belief (identity for the softmax arm).
+    """
 
     def arm(d, x, lp):
-        z = logit_draws(SampleBelief(d), x)
+        z = draws_logits(to_belief(SampleBelief(d)), x)
         m = moments_from_draws(z)
         p = jax.nn.softmax(z, axis=-1)
         phi = p @ (jnp.log(m.q) - lp) - jnp.sum(jax.scipy.special.xlogy(p, p), axis=-1)
@@ -241,7 +286,14 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
     states = collect_states(instance, spec, config)
     timings["trajectories"] = time.perf_counter() - t0
     dtype = states.histories.contexts.dtype
-    prior = prior_belief(instance.n_features, instance.n_outcomes, prior_mean=spec.prior_mean, prior_var=spec.prior_var, dtype=dtype)
+    model, flat, n_out, _ = _model_parts(config, instance.n_features, instance.n_outcomes, spec.prior_mean, spec.prior_var, dtype)
+    if model.name == "softmax_arm":
+        prior = prior_belief(instance.n_features, n_out, prior_mean=spec.prior_mean, prior_var=spec.prior_var, dtype=dtype)
+        to_belief = lambda b: b  # noqa: E731
+    else:
+        prior = moment_prior(flat, instance.n_features, dtype=dtype)
+        to_belief = param_belief(flat, model, 512, dtype)
+    outcome_names = ["miss", "hit"] if model.binary else list(instance.label_names)
     log_pref = jnp.log(jnp.asarray(states.preference, dtype))
     contexts = jnp.asarray(states.contexts, dtype)
     n_states, n_arms = states.contexts.shape[:2]
@@ -250,23 +302,24 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
 
     t0 = time.perf_counter()
     bar.set_postfix_str("reference NUTS")
-    ref = np.asarray(reference_draws(states.histories, prior, key_ref, config, spec.prior_mean, spec.prior_var))
+    ref = np.asarray(reference_draws(states.histories, prior, key_ref, config, spec.prior_mean, spec.prior_var, instance.n_outcomes))
     tree = az.from_dict({"posterior": {"theta": np.moveaxis(ref, (2, 3), (0, 1))}}, dims={"theta": ["state", "arm", "coef"]})
     rhat = az.rhat(tree)["theta"].max("coef").values
     ess = az.ess(tree, method="bulk")["theta"].min("coef").values
-    g_ref, g_ref_se, q_ref = (np.asarray(a) for a in _reference_efe(jnp.asarray(ref), contexts, log_pref))
+    g_ref, g_ref_se, q_ref = (np.asarray(a) for a in _reference_efe(jnp.asarray(ref), contexts, log_pref, to_belief))
     timings["reference"] = time.perf_counter() - t0
     bar.update(1)
 
     shape = (n_states, n_arms, len(config.backends), len(config.approximations))
     out = {k: np.full(shape, np.nan) for k in ("G", "risk", "ambiguity")}
-    out["q"] = np.full(shape + (instance.n_outcomes,), np.nan)
+    out["q"] = np.full(shape + (n_out,), np.nan)
     for i, name in enumerate(config.backends):
         bar.set_postfix_str(f"beliefs {name}")
         t0 = time.perf_counter()
         beliefs = fit_beliefs(name, states.histories, prior, jax.random.fold_in(key_fit, i),
                               config.backend_options.get(name, {}) if name in BATCH_BACKENDS else None,
-                              prior_mean=spec.prior_mean, prior_var=spec.prior_var)
+                              prior_mean=spec.prior_mean, prior_var=spec.prior_var, config=config,
+                              n_outcomes=instance.n_outcomes)
         for j, approx in enumerate(config.approximations):
             integrals = get_integrals(approx, n_samples=config.n_samples)
             fn = jax.jit(jax.vmap(lambda k, b, x, lp: all_arms_efe(integrals, k, b, x, lp)))
@@ -297,6 +350,7 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
                     spec, policies={"aif": ActiveInference(config.gamma, method=approx, n_samples=config.n_samples)},
                     n_runs=config.regret_runs, n_steps=config.regret_steps, seed=config.seed, backend=name,
                     backend_options=config.runner_options.get(name, {}), instance=instance, progress=False,
+                    model=config.model, model_options=config.model_options,
                 )
                 regret[i, j] = ds["cumulative_regret"].isel(step=-1).sel(policy="aif").values
                 regret_seconds[i, j] = float(ds["run_seconds"].sel(policy="aif") + ds["compile_seconds"].sel(policy="aif"))
@@ -335,7 +389,7 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
             "arm": list(instance.site_names),
             "backend": list(config.backends),
             "approximation": list(config.approximations),
-            "outcome": list(instance.label_names),
+            "outcome": outcome_names,
             "regret_run": np.arange(regret.shape[-1]),
         },
     )
@@ -390,7 +444,8 @@ def summary_markdown(ds: xr.Dataset) -> str:
                         + [f"{float(r['final_regret']):.2f} ± {float(r['final_regret_se']):.2f}", f"{float(r['regret_seconds']):.1f}"])
     config = json.loads(ds.attrs["config"])
     return "\n".join([
-        f"# EFE approximation analysis: {ds.sizes['state']} states x {ds.sizes['arm']} arms, scenario {config['scenario']}",
+        f"# EFE approximation analysis: {ds.sizes['state']} states x {ds.sizes['arm']} arms, scenario {config['scenario']}, "
+        f"model {config.get('model', 'softmax_arm')}",
         "",
         f"Reference: Monte Carlo over {config['reference_chains']} x {config['reference_draws']} NUTS draws per (state, arm); "
         f"max r_hat {float(ds['reference_rhat'].max()):.3f}, min bulk ESS {float(ds['reference_ess_bulk'].min()):.0f}, "

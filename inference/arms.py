@@ -129,7 +129,7 @@ def arm_beliefs(
         to_belief = lambda b: b  # noqa: E731  (the back-end's belief over theta is the arm's belief)
     else:
         prior = moment_prior(flat, n_features, dtype=dtype)
-        to_belief = _param_belief(flat, model, belief_draws, dtype)
+        to_belief = param_belief(flat, model, belief_draws, dtype)
     base = batch_backend(backend, flat, capacity, n_features, **options)
     if not model.pooled:
         stacked = jax.tree.map(lambda a: jnp.broadcast_to(a, (n_arms,) + a.shape), prior)
@@ -137,7 +137,7 @@ def arm_beliefs(
     return _joint(base, prior, model, n_out, int(capacity), to_belief)
 
 
-def _param_belief(flat, model, n_draws: int, dtype) -> Callable:
+def param_belief(flat, model, n_draws: int, dtype) -> Callable:
     """``belief over the unconstrained latent -> belief over each arm's parameter`` (see module docstring)."""
     eps = jax.random.normal(jax.random.PRNGKey(0), (n_draws, flat.dim), dtype)
 

@@ -112,3 +112,27 @@ def test_bad_analysis_config():
         AnalysisConfig(approximations=("exact",))
     with pytest.raises(ValueError, match="2 chains"):
         AnalysisConfig(reference_chains=1)
+
+
+def test_analysis_of_the_dirichlet_arm_has_an_exact_reference(small):
+    """With --model dirichlet_arm the reference EFE (MC over long NUTS in stick-breaking space) meets the closed form."""
+    import jax.numpy as jnp
+
+    from models.dirichlet_arm import exact_efe
+
+    config = AnalysisConfig(n_runs=1, state_steps=(10,), backends=("laplace-batch",), approximations=("laplace", "mc"),
+                            reference_warmup=200, reference_draws=400, regret_runs=0, model="dirichlet_arm")
+    ds = analyze_efe(small, config, progress=False)
+    assert np.all(np.isfinite(ds["G"].values)) and ds.sizes["outcome"] == small.n_outcomes
+    counts = np.stack([[np.bincount(ds["history_observed"].values[s, k][ds["history_mask"].values[s, k] == 1],
+                                    minlength=small.n_outcomes) for k in range(ds.sizes["arm"])] for s in range(ds.sizes["state"])])
+    log_pref = np.log(ds["preference"].values)
+    exact = np.array([[float(exact_efe(jnp.asarray(counts[s, k]), jnp.asarray(log_pref[s]))[0]) for k in range(counts.shape[1])]
+                      for s in range(counts.shape[0])])
+    # the reference's own Monte Carlo error (G_ref_se, iid) and 1 % for the chains' autocorrelation
+    gap = np.abs(ds["G_ref"].values - exact)
+    assert np.all(gap < 4 * ds["G_ref_se"].values + 0.01 * exact), (gap, ds["G_ref_se"].values)
+    with pytest.raises(ValueError, match="no online update"):
+        AnalysisConfig(model="dirichlet_arm")
+    with pytest.raises(ValueError, match="one joint belief"):
+        AnalysisConfig(model="hierarchical_softmax", backends=("nuts",))
