@@ -270,12 +270,12 @@ def _run(args) -> int:
         mode=args.mode,
         seed=args.seed,
         backend=args.backend,
-        backend_options=backend_options,
+        backend_options=backend_options or None,
         efe=args.efe,
         instance=instance,
         progress=not args.quiet,
         model=args.model,
-        model_options=model_options,
+        model_options=model_options or None,
     )
     path = write_netcdf(ds, args.out)
     table = final_regret_table(ds)

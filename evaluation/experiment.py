@@ -46,22 +46,26 @@ def run_scenario(
         the scenario (``laplace``) and the model has no online update, the run
         falls back to ``laplace-batch`` with a warning.
     backend_options : dict, optional
-        Options of the back-end (:func:`inference.get_backend`).
+        Options of the back-end (:func:`inference.get_backend`); default: the scenario's ``[backend_options]``.
     efe : str, optional
         The EFE approximation of the ``aif`` policy (:data:`bandits.efe.METHODS`).
     instance : BanditInstance, optional
         Defaults to :func:`bandits.scene.default_instance`, the synthetic
         Cuprite-like scene through the pipeline (built once, then cached).
     model : str, optional
-        A registered arm model (:func:`models.available_models`); the softmax arm by default.
+        A registered arm model (:func:`models.available_models`); default: the scenario's (the softmax arm).
     model_options : dict, optional
-        Hyperparameters of the model's program (``concentration``, ``pool_scale``).
+        Hyperparameters of the model's program (``concentration``, ``pool_scale``), over the scenario's.
     """
     from inference.backend import default_backend
     from models import get_model
 
-    arm_model = get_model(model)
     spec = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
+    arm_model = get_model(spec.model if model is None else model)
+    if model is not None and arm_model.name != spec.model:
+        model_options = dict(model_options or {})  # the scenario's model options are for its own model
+    else:
+        model_options = {**spec.model_options, **(model_options or {})}
     if policies is None:
         policies = spec.make_policies()
     elif isinstance(policies, str):
@@ -77,6 +81,8 @@ def run_scenario(
     if backend is None and spec.backend == "laplace" and default_backend(arm_model) != "laplace":
         backend = default_backend(arm_model)
         warnings.warn(f"model {arm_model.name!r} has no online update; using back-end {backend!r}", stacklevel=2)
+    # The scenario's back-end options are for its own back-end.
+    scenario_options = spec.backend_options if backend in (None, spec.backend) else {}
     config = ExperimentConfig(
         n_runs=spec.n_runs if n_runs is None else n_runs,
         n_steps=spec.n_steps if n_steps is None else n_steps,
@@ -85,9 +91,9 @@ def run_scenario(
         backend=spec.backend if backend is None else backend,
         prior_mean=spec.prior_mean,
         prior_var=spec.prior_var,
-        backend_options=dict(backend_options or {}),
+        backend_options=dict(scenario_options if backend_options is None else backend_options),
         model=arm_model.name,
-        model_options=dict(model_options or {}),
+        model_options=model_options,
     )
     if instance is None:
         from bandits.scene import default_instance

@@ -26,7 +26,8 @@ from bandits.instance import BanditInstance
 from bandits.policies import POLICIES, make_policy
 from bandits.preferences import ScheduledPreference
 
-_TOP_KEYS = {"name", "description", "n_steps", "n_runs", "mode", "backend", "seed", "prior", "preference", "policies"}
+_TOP_KEYS = {"name", "description", "n_steps", "n_runs", "mode", "backend", "seed", "prior", "preference", "policies",
+             "model", "model_options", "backend_options"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +49,11 @@ class Scenario:
     prior_mean, prior_var : float
     policies : dict
         CLI policy name -> hyperparameters.
+    model : str
+        A registered arm model (``model = "dirichlet_arm"``).
+    model_options, backend_options : dict
+        Tables ``[model_options]`` and ``[backend_options]``: hyperparameters of
+        the model's program and options of the back-end.
     """
 
     name: str
@@ -63,6 +69,9 @@ class Scenario:
     prior_mean: float = 0.5
     prior_var: float = 5.0
     policies: dict = field(default_factory=lambda: {name: {} for name in POLICIES})
+    model: str = "softmax_arm"
+    model_options: dict = field(default_factory=dict)
+    backend_options: dict = field(default_factory=dict)
 
     def schedule(self, instance: BanditInstance, n_steps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(T, F)`` preferences and ``(T,)`` targets on ``instance``'s labels."""
@@ -127,6 +136,9 @@ def load_scenario(path) -> Scenario:
             prior_mean=float(prior.get("mean", 0.5)),
             prior_var=float(prior.get("var", 5.0)),
             policies={str(k): dict(v) for k, v in policies.items()},
+            model=str(raw.get("model", "softmax_arm")),
+            model_options=dict(raw.get("model_options", {})),
+            backend_options=dict(raw.get("backend_options", {})),
         )
     except KeyError as err:
         raise ValueError(f"{path}: missing key {err.args[0]}") from None
@@ -138,6 +150,14 @@ def load_scenario(path) -> Scenario:
         raise ValueError(f"{path}: prior.var must be positive, got {scenario.prior_var}")
     if not scenario.policies:
         raise ValueError(f"{path}: no policy given")
+    from inference.backend import check_backend
+    from models import get_model
+
+    try:
+        check_backend(scenario.backend)
+        get_model(scenario.model).bind(2, 2, **scenario.model_options)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
     for name, params in scenario.policies.items():
         try:
             make_policy(name, **params)

@@ -18,9 +18,10 @@ with ``t in {1, 1/2, ..., 2^-11}`` the largest that decreases ``U``
 (Armijo), converges; each solve starts from the previous MAP, so few
 iterations are needed. For a model that is not log-concave (a Dirichlet in
 stick-breaking coordinates, a hierarchical prior) ``H`` may be indefinite
-away from the mode: the step then uses ``|H|`` with its eigenvalues clipped
-below at ``1e-8 max |lambda|`` (saddle-free Newton), and so does the
-covariance at the solution.
+away from the mode: the step then uses ``H + tau I`` with the smallest shift
+of a doubling ladder that makes it positive definite (a modified Cholesky,
+:func:`modified_cholesky`); at a strict local minimum ``tau = 0``, so the
+covariance is the plain inverse Hessian there.
 """
 
 from typing import NamedTuple
@@ -48,22 +49,42 @@ class BatchLaplaceState(NamedTuple):
     n_iter: Array
 
 
-def _curvature_factor(hess: Array, log_concave: bool) -> Array:
-    """A lower factor ``L`` with ``L L^T = H`` (Cholesky), or ``= |H|`` eigenvalue-clipped when not log-concave."""
+def modified_cholesky(hess: Array, log_concave: bool) -> Array:
+    """Lower factor ``L`` with ``L L^T = H + tau I``: ``tau = 0`` when ``H`` is positive definite.
+
+    For a model that is not log-concave, the shift is the first of
+    ``tau_0 = max(0, beta - min_i H_ii)``, ``tau_{k+1} = max(2 tau_k, beta)``
+    (``beta = 1e-3 ||H||_F``) for which the Cholesky factorisation exists
+    (Nocedal and Wright 2006, Algorithm 3.3); a log-concave model takes
+    ``tau = 0`` directly.
+    """
     hess = 0.5 * (hess + hess.T)
+    chol = jnp.linalg.cholesky(hess)
     if log_concave:
-        return jnp.linalg.cholesky(hess)
-    lam, vec = jnp.linalg.eigh(hess)
-    lam = jnp.maximum(jnp.abs(lam), 1e-8 * jnp.max(jnp.abs(lam)))
-    q, r = jnp.linalg.qr((vec * jnp.sqrt(lam)).T)  # H = (V s)(V s)^T = R^T R
-    return r.T * jnp.sign(jnp.diag(r))
+        return chol
+    eye = jnp.eye(hess.shape[0], dtype=hess.dtype)
+    beta = 1e-3 * jnp.linalg.norm(hess)
+    min_diag = jnp.min(jnp.diag(hess))
+    tau0 = jnp.where(min_diag > 0, 0.0, beta - min_diag)
+
+    def failed(carry):
+        chol, _, it = carry
+        return jnp.any(~jnp.isfinite(chol)) & (it < 64)
+
+    def retry(carry):
+        _, tau, it = carry
+        tau = jnp.where(it == 0, tau0, jnp.maximum(2.0 * tau, beta))
+        return jnp.linalg.cholesky(hess + tau * eye), tau, it + 1
+
+    chol, _, _ = jax.lax.while_loop(failed, retry, (chol, jnp.zeros((), hess.dtype), jnp.asarray(0)))
+    return chol
 
 
 def newton_map(flat: FlatModel, history: History, start: Array, *, tol: float, max_iter: int):
     """Damped Newton for the MAP of ``U``; returns ``(theta, chol(Hessian), max |grad|, iterations)``."""
     potential = lambda th: flat.potential(th, history)  # noqa: E731
     grad_fn, hess_fn = jax.grad(potential), jax.hessian(potential)
-    factor = lambda h: _curvature_factor(h, flat.log_concave)  # noqa: E731
+    factor = lambda h: modified_cholesky(h, flat.log_concave)  # noqa: E731
 
     def cond(carry):
         _, grad, it = carry

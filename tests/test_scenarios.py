@@ -49,6 +49,9 @@ def test_a_user_scenario_by_path_and_by_folder(tmp_path, monkeypatch):
         (lambda t: t.replace("n_steps = 12", ""), "missing key n_steps"),
         (lambda t: t.replace('targets = ["kaolinite", "mica"]', "targets = []"), "preference.targets"),
         (lambda t: t + "\n[broken\n", "mine.toml: "),
+        (lambda t: 'model = "gaussian_process"\n' + t, "mine.toml: unknown model 'gaussian_process'"),
+        (lambda t: 'model = "dirichlet_arm"\n' + t + '[model_options]\nalpha = 2.0\n', "no hyperparameter alpha"),
+        (lambda t: 'backend = "hmc"\n' + t, "unknown back-end 'hmc'"),
     ],
 )
 def test_bad_scenario_files_are_refused(tmp_path, edit, message):
@@ -63,3 +66,23 @@ def test_unknown_scenario_lists_the_known_ones():
         get_scenario("chaotic")
     with pytest.raises(ValueError, match="no such scenario file"):
         get_scenario("missing.toml")
+
+
+def test_a_scenario_sets_the_model_and_the_backend_options(tmp_path):
+    """``model``, ``[model_options]`` and ``[backend_options]`` reach the experiment's config."""
+    import json
+
+    from bandits.instance import synthetic_instance
+    from evaluation.experiment import run_scenario
+
+    tables = '[model_options]\nconcentration = 2.0\n[backend_options]\nnum_steps = 5\n'
+    path = tmp_path / "mine.toml"
+    body = STATIONARY.replace("[policies.oracle]\n", "").replace('"kaolinite", "mica"', '"label1"')
+    path.write_text('model = "dirichlet_arm"\nbackend = "vi"\n' + body + tables)
+    spec = load_scenario(path)
+    assert (spec.model, spec.model_options, spec.backend_options) == ("dirichlet_arm", {"concentration": 2.0}, {"num_steps": 5})
+    ds = run_scenario(spec, n_runs=1, n_steps=2, instance=synthetic_instance(0, n_arms=2, n_features=1, n_outcomes=3, n_pixels=20),
+                      progress=False)
+    config = json.loads(ds.attrs["config"])
+    assert (config["model"], config["model_options"], config["backend_options"]) == ("dirichlet_arm", {"concentration": 2.0},
+                                                                                      {"num_steps": 5})
