@@ -77,8 +77,8 @@ def test_approximation_within_its_error_budget(problems, method, n_obs, record_p
         efe = efe_from_moments(integrals.gaussian(jax.random.PRNGKey(j), lg), jnp.log(PREF))
         g_err.append(abs(float(efe.G) - g_ref) / g_ref)
         tv.append(0.5 * np.abs(np.asarray(efe.q) - q_ref).sum())
-    record_property("worst_relative_G_error", max(g_err))
-    record_property("worst_q_total_variation", max(tv))
+    record_property("worst_relative_G_error", float(max(g_err)))
+    record_property("worst_q_total_variation", float(max(tv)))
     g_budget, tv_budget = BUDGETS[(method, n_obs)]
     assert max(g_err) <= g_budget, f"{method} after {n_obs} observations: G error {max(g_err):.4f} > {g_budget}"
     assert max(tv) <= tv_budget, f"{method} after {n_obs} observations: q error {max(tv):.4f} > {tv_budget}"
