@@ -120,18 +120,21 @@ def expected_free_energy(
     integrals = get_integrals(method, n_samples=n_samples, **options)
     dim, batched = _dim_and_batch(belief)
     n_out = np.shape(preference)[-1] if np.ndim(preference) else 0
-    if isinstance(belief, LatentBelief):  # any model: the logits' length is checked against the preference
-        return _latent_efe(integrals, belief, context, preference, key, batched, n_out)
-    if n_out < 2 or dim % n_out:
-        raise ValueError(f"a preference over F = {n_out} outcomes does not fit a belief of length D = {dim} = (C + 1) F")
-    n_features = dim // n_out - 1
     dtype = jax.tree.leaves(belief)[0].dtype
-    check_context(
-        context,
-        n_features,
-        name=f"context (belief D = {dim}, preference F = {n_out})",
-        batch_shape=jax.tree.leaves(belief)[0].shape[:1] if batched else None,
-    )
+    batch_shape = jax.tree.leaves(belief)[0].shape[:1] if batched else None
+    if isinstance(belief, LatentBelief):  # any model: the logits' length is checked against the preference
+        n_features = np.shape(context)[-1]
+        one = jax.tree.map(lambda d: d[0], belief) if batched else belief
+        n_logits = jax.eval_shape(lambda b: b.logits(b.draws[0], jnp.zeros(n_features, dtype)), one).shape[-1]
+        if n_out != n_logits:
+            raise ValueError(f"a preference over F = {n_out} outcomes does not fit a model with {n_logits} outcomes")
+        name = "context"
+    else:
+        if n_out < 2 or dim % n_out:
+            raise ValueError(f"a preference over F = {n_out} outcomes does not fit a belief of length D = {dim} = (C + 1) F")
+        n_features = dim // n_out - 1
+        name = f"context (belief D = {dim}, preference F = {n_out})"
+    check_context(context, n_features, name=name, batch_shape=batch_shape)
     if is_concrete(preference):
         preference = validate_preference(preference, n_out)
     log_pref = jnp.log(jnp.asarray(preference, dtype=dtype))
@@ -140,24 +143,6 @@ def expected_free_energy(
         if integrals.needs_key and not is_draws(belief):
             raise ValueError(f"method {method!r} draws samples: pass a PRNG key")
         key = jax.random.PRNGKey(0)
-    if not batched:
-        return arm_efe(integrals, key, belief, context, log_pref)
-    return all_arms_efe(integrals, key, belief, context, log_pref)
-
-
-def _latent_efe(integrals, belief, context, preference, key, batched, n_out) -> EFE:
-    dtype = belief.draws.dtype
-    context = jnp.asarray(context, dtype=dtype)
-    if bool(jnp.any(jnp.isnan(context))):
-        raise ValueError("context contains NaN")
-    one = jax.tree.map(lambda d: d[0], belief) if batched else belief
-    n_logits = jax.eval_shape(lambda b, x: b.logits(b.draws[0], x), one, context[0] if batched else context).shape[-1]
-    if n_out != n_logits:
-        raise ValueError(f"a preference over F = {n_out} outcomes does not fit a model with {n_logits} outcomes")
-    if is_concrete(preference):
-        preference = validate_preference(preference, n_out)
-    log_pref = jnp.log(jnp.asarray(preference, dtype=dtype))
-    key = jax.random.PRNGKey(0) if key is None else key
     if not batched:
         return arm_efe(integrals, key, belief, context, log_pref)
     return all_arms_efe(integrals, key, belief, context, log_pref)

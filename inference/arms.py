@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from inference.backend import Backend, batch_backend, check_backend, check_online, model_hyperparameters
+from inference.backend import Backend, batch_backend, check_backend, get_backend, model_hyperparameters
 from inference.belief import GaussianBelief, LatentBelief, SampleBelief, is_draws, prior_belief
 
 
@@ -112,13 +112,10 @@ def arm_beliefs(
     n_out = model.n_model_outcomes(n_labels)
     hyper = model_hyperparameters(model, prior_mean, prior_var, model_options)
     if backend == "laplace":
-        check_online(model, hyper)
-        if options:
-            raise ValueError(f"back-end 'laplace' takes no options, got {', '.join(options)}")
-        from inference.laplace import online_laplace
-
+        online = get_backend("laplace", model=model, prior_mean=prior_mean, prior_var=prior_var,
+                             model_options=model_options, **options)
         prior = prior_belief(n_features, n_out, prior_mean=prior_mean, prior_var=prior_var, n_arms=n_arms, dtype=dtype)
-        return _per_arm(online_laplace(), prior, model, n_out, None, lambda b: b)
+        return _per_arm(online, prior, model, n_out, None, lambda b: b)
     if capacity is None:
         raise ValueError(f"back-end {backend!r} needs capacity, the longest history of one arm")
     from inference.model_density import flat_model, moment_prior

@@ -266,3 +266,19 @@ def test_hierarchical_model_pools_sites(pooling_case, backend):
     before, after = moved["hierarchical_softmax"]
     assert before == pytest.approx(0.5, abs=0.03) and reference > 0.9
     assert abs(after - reference) < POOL_BUDGET[backend], (after, reference)
+
+
+def test_latent_belief_efe_checks_its_inputs():
+    """A general model's belief: the preference must fit its outcomes; NaN contexts and wrong batches are refused."""
+    probs = jnp.asarray(np.random.default_rng(0).dirichlet([2.0, 3.0, 5.0], size=(2, 400)))
+    belief = LatentBelief(probs, DIRICHLET_ARM.logits)
+    pref = jnp.array([0.2, 0.3, 0.5])
+    g = expected_free_energy(belief, jnp.zeros((2, 1)), pref, method="mc")
+    exact = np.array([float(exact_efe(jnp.array([1, 2, 4]), jnp.log(pref))[0])] * 2)  # Dir(2, 3, 5) = Dir(1 + n)
+    np.testing.assert_allclose(g.G, exact, atol=0.05)
+    with pytest.raises(ValueError, match="does not fit a model with 3 outcomes"):
+        expected_free_energy(belief, jnp.zeros((2, 1)), jnp.array([0.5, 0.5]))
+    with pytest.raises(ValueError, match="NaN"):
+        expected_free_energy(belief, jnp.full((2, 1), jnp.nan), pref)
+    with pytest.raises(ValueError, match="must have shape"):
+        expected_free_energy(belief, jnp.zeros((3, 1)), pref)
