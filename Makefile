@@ -36,7 +36,7 @@ run: $(BIN)/.installed
 	$(BIN)/aif-cmab report $(RESULTS)
 
 test: $(BIN)/.installed
-	$(BIN)/python -m pytest -n 2
+	$(BIN)/python -m pytest -n 2 --dist worksteal
 
 clean:
 	rm -rf $(VENV) $(RESULTS) .pytest_cache
