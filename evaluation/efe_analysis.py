@@ -41,16 +41,19 @@ from tqdm.auto import tqdm
 
 from bandits.efe import METHODS, all_arms_efe
 from bandits.policies import ActiveInference
-from inference.arms import param_belief
-from inference.backend import BATCH_BACKENDS, check_backend, default_backend, get_backend, model_hyperparameters
-from inference.belief import GaussianBelief, SampleBelief, prior_belief
+from inference.arms import starting_belief
+from inference.backend import BATCH_BACKENDS, batch_backend, check_backend, default_backend, model_hyperparameters
+from inference.belief import GaussianBelief, SampleBelief
 from inference.history import History
 from inference.laplace import online_laplace
-from inference.model_density import flat_model, moment_prior
+from inference.model_density import flat_model
 from inference.nuts import run_nuts
 from inference.outcome_integrals import get_integrals, moments_from_draws
 from inference.predictive import draws_logits
 from models import code_outcome, code_preference, get_model
+
+#: Draws of a Gaussian belief of a model other than the softmax arm (as :func:`inference.arms.arm_beliefs`).
+BELIEF_DRAWS = 512
 
 #: Options of the batch back-ends when they refit a state from the prior.
 ANALYSIS_OPTIONS = {"nuts": {"num_warmup": 200, "num_samples": 200}, "vi": {"num_steps": 1000}}
@@ -212,10 +215,8 @@ def fit_beliefs(name: str, histories: History, prior: GaussianBelief, key, optio
 
         return _map_states(fn, histories, key)
     model, flat, _, hyper = _model_parts(config, n_features, n_outcomes, prior_mean, prior_var, prior.mean.dtype)
-    n_out = model.n_model_outcomes(n_outcomes)
-    backend = get_backend(name, n_features=n_features, n_outcomes=n_out, capacity=cap, model=model,
-                          prior_mean=prior_mean, prior_var=prior_var, model_options=config.model_options, **(options or {}))
-    to_belief = (lambda b: b) if model.name == "softmax_arm" else param_belief(flat, model, 512, prior.mean.dtype)
+    backend = batch_backend(name, flat, cap, n_features, **(options or {}))
+    _, to_belief = starting_belief(flat, model, n_features, hyper, BELIEF_DRAWS, prior.mean.dtype)
 
     def fn(k, hist):
         start = backend.init(prior)
@@ -286,13 +287,9 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
     states = collect_states(instance, spec, config)
     timings["trajectories"] = time.perf_counter() - t0
     dtype = states.histories.contexts.dtype
-    model, flat, n_out, _ = _model_parts(config, instance.n_features, instance.n_outcomes, spec.prior_mean, spec.prior_var, dtype)
-    if model.name == "softmax_arm":
-        prior = prior_belief(instance.n_features, n_out, prior_mean=spec.prior_mean, prior_var=spec.prior_var, dtype=dtype)
-        to_belief = lambda b: b  # noqa: E731
-    else:
-        prior = moment_prior(flat, instance.n_features, dtype=dtype)
-        to_belief = param_belief(flat, model, 512, dtype)
+    model, flat, n_out, hyper = _model_parts(config, instance.n_features, instance.n_outcomes, spec.prior_mean,
+                                             spec.prior_var, dtype)
+    prior, to_belief = starting_belief(flat, model, instance.n_features, hyper, BELIEF_DRAWS, dtype)
     outcome_names = ["miss", "hit"] if model.binary else list(instance.label_names)
     log_pref = jnp.log(jnp.asarray(states.preference, dtype))
     contexts = jnp.asarray(states.contexts, dtype)

@@ -118,20 +118,33 @@ def arm_beliefs(
         return _per_arm(online, prior, model, n_out, None, lambda b: b)
     if capacity is None:
         raise ValueError(f"back-end {backend!r} needs capacity, the longest history of one arm")
-    from inference.model_density import flat_model, moment_prior
+    from inference.model_density import flat_model
 
     flat = flat_model(model, n_features, n_out, n_arms=n_arms if model.pooled else None, dtype=dtype, **hyper)
-    if model.name == "softmax_arm":
-        prior = prior_belief(n_features, n_out, prior_mean=hyper["prior_mean"], prior_var=hyper["prior_var"], dtype=dtype)
-        to_belief = lambda b: b  # noqa: E731  (the back-end's belief over theta is the arm's belief)
-    else:
-        prior = moment_prior(flat, n_features, dtype=dtype)
-        to_belief = param_belief(flat, model, belief_draws, dtype)
+    prior, to_belief = starting_belief(flat, model, n_features, hyper, belief_draws, dtype)
     base = batch_backend(backend, flat, capacity, n_features, **options)
     if not model.pooled:
         stacked = jax.tree.map(lambda a: jnp.broadcast_to(a, (n_arms,) + a.shape), prior)
         return _per_arm(base, stacked, model, n_out, int(capacity), jax.vmap(to_belief))
     return _joint(base, prior, model, n_out, int(capacity), to_belief)
+
+
+def starting_belief(flat, model, n_features: int, hyperparameters: dict, n_draws: int, dtype):
+    """``(prior, to_belief)`` of a batch back-end over ``flat``.
+
+    The softmax arm: its exact Gaussian prior over theta, and the back-end's
+    belief as the arm's. Any other model: the moment-matched prior in the
+    unconstrained space (:func:`inference.model_density.moment_prior`), and
+    :func:`param_belief`.
+    """
+    from inference.model_density import moment_prior
+
+    if model.name == "softmax_arm":
+        n_out = flat.dim // (n_features + 1)
+        prior = prior_belief(n_features, n_out, prior_mean=hyperparameters["prior_mean"],
+                             prior_var=hyperparameters["prior_var"], dtype=dtype)
+        return prior, lambda b: b
+    return moment_prior(flat, n_features, dtype=dtype), param_belief(flat, model, n_draws, dtype)
 
 
 def param_belief(flat, model, n_draws: int, dtype) -> Callable:
