@@ -1,51 +1,37 @@
 """Environments, instances, preferences, expected free energy, policies and the Agent."""
 
-from bandits.agent import Agent
-from bandits.efe import EFE, METHODS, expected_free_energy
-from bandits.environment import MODES, EnvironmentArrays, StepDraw, draw_experiment, draw_step
-from bandits.instance import MINERAL_CLASSES, BanditInstance, synthetic_instance
-from bandits.policies import (
-    POLICIES,
-    UCB,
-    ActiveInference,
-    Boltzmann,
-    DecisionView,
-    EpsilonGreedy,
-    Oracle,
-    PolicyInfo,
-    ThompsonSampling,
-    make_policy,
-    parse_policies,
-)
-from bandits.preferences import ScheduledPreference, StationaryPreference, target_preference, validate_preference
-from models import _config  # noqa: F401  (float64 by default)
+from inference._lazy import lazy_exports
 
-__all__ = [
-    "EFE",
-    "METHODS",
-    "MINERAL_CLASSES",
-    "MODES",
-    "POLICIES",
-    "UCB",
-    "ActiveInference",
-    "Agent",
-    "BanditInstance",
-    "Boltzmann",
-    "DecisionView",
-    "EnvironmentArrays",
-    "EpsilonGreedy",
-    "Oracle",
-    "PolicyInfo",
-    "ScheduledPreference",
-    "StationaryPreference",
-    "StepDraw",
-    "ThompsonSampling",
-    "draw_experiment",
-    "draw_step",
-    "expected_free_energy",
-    "make_policy",
-    "parse_policies",
-    "synthetic_instance",
-    "target_preference",
-    "validate_preference",
-]
+#: Public name -> the module that defines it (imported on first use: :mod:`inference._lazy`).
+_EXPORTS = {
+    "Agent": "bandits.agent",
+    "EFE": "bandits.efe",
+    "METHODS": "bandits.efe",
+    "expected_free_energy": "bandits.efe",
+    "EnvironmentArrays": "bandits.environment",
+    "MODES": "bandits.environment",
+    "StepDraw": "bandits.environment",
+    "draw_experiment": "bandits.environment",
+    "draw_step": "bandits.environment",
+    "BanditInstance": "bandits.instance",
+    "MINERAL_CLASSES": "bandits.instance",
+    "synthetic_instance": "bandits.instance",
+    "ActiveInference": "bandits.policies",
+    "Boltzmann": "bandits.policies",
+    "DecisionView": "bandits.policies",
+    "EpsilonGreedy": "bandits.policies",
+    "Oracle": "bandits.policies",
+    "POLICIES": "bandits.policies",
+    "PolicyInfo": "bandits.policies",
+    "ThompsonSampling": "bandits.policies",
+    "UCB": "bandits.policies",
+    "make_policy": "bandits.policies",
+    "parse_policies": "bandits.policies",
+    "ScheduledPreference": "bandits.preferences",
+    "StationaryPreference": "bandits.preferences",
+    "target_preference": "bandits.preferences",
+    "validate_preference": "bandits.preferences",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)

@@ -1,25 +1,24 @@
 """Monte Carlo runner, regret metrics, results in xarray/netCDF, plots and the CLI."""
 
-from evaluation.experiment import run_scenario
-from evaluation.metrics import oracle_reward, pseudo_regret
-from evaluation.results import final_regret_table, open_results, to_dataset, write_netcdf
-from evaluation.runner import ExperimentConfig, PolicyResult, run_experiment, simulate_policy
-from evaluation.scenarios import SCENARIOS, Scenario, get_scenario
-from models import _config  # noqa: F401  (float64 by default)
+from inference._lazy import lazy_exports
 
-__all__ = [
-    "SCENARIOS",
-    "ExperimentConfig",
-    "PolicyResult",
-    "Scenario",
-    "final_regret_table",
-    "get_scenario",
-    "open_results",
-    "oracle_reward",
-    "pseudo_regret",
-    "run_experiment",
-    "run_scenario",
-    "simulate_policy",
-    "to_dataset",
-    "write_netcdf",
-]
+#: Public name -> the module that defines it (imported on first use: :mod:`inference._lazy`).
+_EXPORTS = {
+    "run_scenario": "evaluation.experiment",
+    "oracle_reward": "evaluation.metrics",
+    "pseudo_regret": "evaluation.metrics",
+    "final_regret_table": "evaluation.results",
+    "open_results": "evaluation.results",
+    "to_dataset": "evaluation.results",
+    "write_netcdf": "evaluation.results",
+    "ExperimentConfig": "evaluation.runner",
+    "PolicyResult": "evaluation.runner",
+    "run_experiment": "evaluation.runner",
+    "simulate_policy": "evaluation.runner",
+    "SCENARIOS": "evaluation.scenarios",
+    "Scenario": "evaluation.scenarios",
+    "get_scenario": "evaluation.scenarios",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)

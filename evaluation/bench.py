@@ -8,7 +8,11 @@
 (d) float32 against float64 for (a) (float32 in a subprocess, JAX_ENABLE_X64=0);
 (e) the naive reference (``tests/naive_reference.py``: the paper's
     D-dimensional Newton per arm and outcome in NumPy/SciPy) on the same
-    decision, and the speed-up over it.
+    decision, and the speed-up over it;
+(f) one 100-run x 150-step AIF experiment (dynamic scenario, default sizes)
+    per back-end, wall time with compilation (``--backends``);
+(g) the cost of one update of a batch back-end (100 runs at once) as the
+    arm's history buffer grows: what the history buckets buy.
 
 Every number is wall time on this machine, after compilation unless named
 compile. Results print as a table and go to JSON.
@@ -37,6 +41,15 @@ TARGETS = {
     "experiment_s": 20.0,
     "naive_speedup": 1000.0,
 }
+
+#: Wall-time targets (seconds, compilation included) of (f): one 100 x 150 AIF experiment per back-end.
+BACKEND_TARGETS = {"laplace": None, "laplace-batch": 60.0, "vi": 120.0, "nuts": 300.0}
+
+
+def verdict(measured: float, target: float, *, larger_is_better: bool = False) -> str:
+    """``"met"`` or ``"missed"`` for a measured number against its target."""
+    ok = measured >= target if larger_is_better else measured <= target
+    return "met" if ok else "missed"
 
 
 def _agent_state(instance, n_updates: int = 5):
@@ -173,8 +186,52 @@ def bench_naive(path, n_decisions: int = 2) -> dict:
     return {"naive_decision_s": float(np.median(times)), "n_decisions": n_decisions}
 
 
-def run_bench(*, quick: bool = False, naive_path=None, progress: bool = False) -> dict:
-    """All of (a)-(e); ``quick`` shrinks (b) and (c) for a smoke test."""
+def bench_backends(backends, *, n_runs: int = 100, n_steps: int = 150, progress: bool = False) -> dict:
+    """(f) wall seconds (compilation included) of one AIF experiment per back-end, dynamic scenario."""
+    from bandits.scene import default_instance
+    from evaluation.experiment import run_scenario
+
+    instance = default_instance(progress=progress)
+    out = {}
+    for name in backends:
+        t0 = time.perf_counter()
+        ds = run_scenario("dynamic", policies="aif", n_runs=n_runs, n_steps=n_steps, backend=name, instance=instance,
+                          progress=progress)
+        out[name] = {"wall_s": time.perf_counter() - t0, "compile_s": float(ds["compile_seconds"].sum()),
+                     "runs": n_runs, "steps": n_steps}
+    return out
+
+
+def bench_update_growth(backend: str = "laplace-batch", lengths=(16, 32, 64, 128), n_runs: int = 100,
+                        repeats: int = 3) -> dict:
+    """(g) seconds of one update of ``backend`` for ``n_runs`` runs at once, per history length (half full)."""
+    from inference.arms import arm_beliefs
+
+    instance = synthetic_instance(0)
+    k, c, f = instance.n_arms, instance.n_features, instance.n_outcomes
+    out = {}
+    for length in lengths:
+        arms = arm_beliefs(backend, n_arms=k, n_features=c, n_labels=f, capacity=length)
+        state = jax.tree.map(lambda a: jnp.broadcast_to(a, (n_runs,) + a.shape), arms.init())
+        update = jax.jit(jax.vmap(lambda s, key, x, o: arms.update(key, s, 0, x, o), in_axes=(0, 0, None, None)))
+
+        def observe(state, i):
+            keys = jax.random.split(jax.random.PRNGKey(i), n_runs)
+            return update(state, keys, jnp.asarray(instance.contexts[0, i]), jnp.asarray(instance.labels[0, i]))
+
+        for i in range(length // 2):  # half full: the rows an update then conditions on
+            state = observe(state, i)
+        times = []
+        for i in range(repeats):
+            t0 = time.perf_counter()
+            jax.block_until_ready(observe(state, length // 2 + i))
+            times.append(time.perf_counter() - t0)
+        out[str(length)] = float(np.min(times))
+    return {"backend": backend, "runs": n_runs, "update_s": out}
+
+
+def run_bench(*, quick: bool = False, naive_path=None, progress: bool = False, backends=()) -> dict:
+    """All of (a)-(g) ((f) for the ``backends`` named); ``quick`` shrinks (b), (c), (f) and (g) for a smoke test."""
     result = {"machine": {"python": platform.python_version(), "jax": jax.__version__, "devices": [str(d) for d in jax.devices()],
                           "cpus": os.cpu_count()}}
     result["decision"] = bench_decision(20 if quick else 100)
@@ -185,6 +242,10 @@ def run_bench(*, quick: bool = False, naive_path=None, progress: bool = False) -
     if naive_path is not None and Path(naive_path).exists():
         result["naive"] = bench_naive(naive_path, 1)
         result["naive"]["speedup"] = result["naive"]["naive_decision_s"] / (result["decision"]["decision_ms"] / 1e3)
+    result["update_growth"] = bench_update_growth(lengths=(8, 16) if quick else (16, 32, 64, 128), n_runs=4 if quick else 100,
+                                                  repeats=1 if quick else 3)
+    if backends:
+        result["backends"] = bench_backends(backends, *((3, 8) if quick else (100, 150)), progress=progress)
     return result
 
 
@@ -192,9 +253,12 @@ def format_table(result: dict) -> str:
     """The bench result as a plain-text table with the targets beside."""
     d, e = result["decision"], result["experiment"]
     rows = [
-        ("(a) one decision, K=10 C=8 F=14 (EFE all arms + update)", f"{d['decision_ms']:.2f} ms", f"<= {TARGETS['decision_ms']:g} ms"),
+        ("(a) one decision, K=10 C=8 F=14 (EFE all arms + update)", f"{d['decision_ms']:.2f} ms",
+         f"<= {TARGETS['decision_ms']:g} ms: {verdict(d['decision_ms'], TARGETS['decision_ms'])}"),
         ("    EFE of all 10 arms alone", f"{d['efe_all_arms_ms']:.2f} ms", ""),
-        (f"(b) 6 policies x {e['runs']} runs x {e['steps']} steps, wall", f"{e['experiment_s']:.1f} s", f"<= {TARGETS['experiment_s']:g} s"),
+        (f"(b) 6 policies x {e['runs']} runs x {e['steps']} steps, wall", f"{e['experiment_s']:.1f} s",
+         f"<= {TARGETS['experiment_s']:g} s: {verdict(e['experiment_s'], TARGETS['experiment_s'])}"
+         + ("" if (e["runs"], e["steps"]) == (100, 150) else " (at 100 x 150 only)")),
     ]
     for p in e["compile_s"]:
         rows.append((f"    {p}: compile / run", f"{e['compile_s'][p]:.1f} / {e['run_s'][p]:.1f} s", ""))
@@ -205,7 +269,19 @@ def format_table(result: dict) -> str:
     if "naive" in result:
         n = result["naive"]
         rows.append(("(e) naive D-dim Newton (NumPy/SciPy), one decision", f"{n['naive_decision_s']:.2f} s", ""))
-        rows.append(("    speed-up of (a) over it", f"{n['speedup']:.0f}x", f">= {TARGETS['naive_speedup']:g}x"))
+        rows.append(("    speed-up of (a) over it", f"{n['speedup']:.0f}x",
+                     f">= {TARGETS['naive_speedup']:g}x: {verdict(n['speedup'], TARGETS['naive_speedup'], larger_is_better=True)}"))
+    for name, b in result.get("backends", {}).items():
+        target = BACKEND_TARGETS.get(name)
+        note = "" if target is None else f"<= {target:g} s: {verdict(b['wall_s'], target)}"
+        if target is not None and (b["runs"], b["steps"]) != (100, 150):
+            note += " (at 100 x 150 only)"
+        rows.append((f"(f) AIF, {name}, {b['runs']} x {b['steps']} (compile {b['compile_s']:.0f} s)", f"{b['wall_s']:.1f} s", note))
+    growth = result.get("update_growth")
+    if growth:
+        for length, sec in growth["update_s"].items():
+            rows.append((f"(g) one {growth['backend']} update, {growth['runs']} runs, buffer {length}", f"{1e3 * sec:.1f} ms",
+                         "grows with the buffer"))
     width = max(len(r[0]) for r in rows)
     lines = [f"{'benchmark':<{width}}  {'measured':>16}  target", "-" * (width + 34)]
     lines += [f"{a:<{width}}  {b:>16}  {c}" for a, b, c in rows]

@@ -14,8 +14,10 @@ import argparse
 import sys
 import time
 
-from bandits.environment import MODES
-from evaluation.scenarios import SCENARIOS
+from evaluation.scenarios import packaged_scenario_names
+
+# Nothing above imports JAX: the parser is built, and --help or an argument error answered, before
+# any library code loads. Each command imports what it uses.
 
 DESCRIPTION = """\
 Contextual multi-armed bandits decided by active inference (Wakayama et al. 2024).
@@ -47,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--scenario", default="stationary",
-        help=f"a scenario name ({', '.join(SCENARIOS)}, or one in $AIF_CMAB_SCENARIOS) or a .toml file; it sets "
+        help=f"a scenario name ({', '.join(packaged_scenario_names())}, or one in $AIF_CMAB_SCENARIOS) or a .toml file; it sets "
         "the preference schedule, runs, steps, policies and their hyperparameters, back-end and prior (default: stationary)",
     )
     run.add_argument("--runs", type=int, default=None, help="Monte Carlo runs (default: the scenario's, 100)")
@@ -137,6 +139,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="small sizes, for a smoke test")
     bench.add_argument("--naive", default="tests/naive_reference.py", help="the naive reference module (default: tests/naive_reference.py)")
     bench.add_argument("--out", default="results/bench.json", help="JSON to write (default: results/bench.json)")
+    bench.add_argument("--backends", default="",
+                       help="also time one 100-run x 150-step AIF experiment (dynamic scenario, compilation included) "
+                       "with each of these comma-separated back-ends, e.g. laplace,laplace-batch,vi,nuts "
+                       "(minutes each; default: none)")
 
     efe = sub.add_parser(
         "analyze-efe", help="how the back-end and EFE approximation change EFE, decisions and regret",
@@ -234,6 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _run(args) -> int:
+    from bandits.environment import MODES
     from evaluation.experiment import run_scenario
     from evaluation.results import final_regret_table, write_netcdf
 
@@ -423,7 +430,12 @@ def _bench(args) -> int:
     from evaluation.bench import format_table, run_bench
 
     t0 = time.perf_counter()
-    result = run_bench(quick=args.quick, naive_path=args.naive)
+    from inference.backend import check_backend
+
+    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    for name in backends:
+        check_backend(name)
+    result = run_bench(quick=args.quick, naive_path=args.naive, backends=backends)
     result["bench_seconds"] = time.perf_counter() - t0
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -535,6 +547,9 @@ def main(argv=None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    from models.compilation_cache import enable_compilation_cache
+
+    enable_compilation_cache()
     try:
         return {"run": _run, "plot": _plot, "scene": _scene, "instance": _instance_command,
                 "trials": _trials, "report": _report, "sweep": _sweep, "combine": _combine,

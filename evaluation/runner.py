@@ -10,6 +10,13 @@ updated by the back-end (all arms' beliefs are one
 state). Steps go in chunks (one compiled function per policy,
 called once per chunk, the carry staying on the device) so that a progress bar
 can move.
+
+The batch back-ends condition on a history buffer, and an update costs what
+the buffer's length costs. Before each chunk the runner sizes the buffers to
+the smallest bucket (``bucket * 2^j`` rows, at most ``capacity``) that holds
+the most rows any arm can have by the chunk's end, so a 150-step experiment
+compiles about four lengths instead of paying for 150 rows at every update.
+Padding rows are masked, so the beliefs do not depend on the bucket.
 """
 
 import time
@@ -26,8 +33,16 @@ from bandits.environment import EnvironmentArrays, StepDraw, check_mode, draw_ex
 from bandits.instance import BanditInstance
 from bandits.policies.base import DecisionView, PolicyInfo
 from inference.arms import ArmBeliefs, arm_beliefs
-from inference.backend import check_backend
+from inference.backend import BATCH_BACKENDS, check_backend
+from inference.history import bucket_capacity, history_length, resize_histories
 from models import code_outcome, code_preference, get_model
+
+
+#: Options of a batch back-end's history that the runner reads (the back-end never sees them):
+#: ``capacity``, the most rows one arm (a pooled model: all arms) may hold, ``n_steps`` by default;
+#: ``bucket``, the smallest buffer length, doubled as histories grow (set it to the capacity
+#: for one fixed buffer).
+HISTORY_OPTIONS = {"capacity": None, "bucket": 16}
 
 
 class RunCarry(NamedTuple):
@@ -71,21 +86,49 @@ class ExperimentConfig:
         check_mode(self.mode)
         check_backend(self.backend)
         get_model(self.model)
+        self.history_options()
+
+    def history_options(self) -> tuple[int | None, int | None]:
+        """``(capacity, bucket)`` of a batch back-end's history, ``(None, None)`` for the online one.
+
+        Raises
+        ------
+        ValueError
+            For a capacity below ``n_steps`` (an arm may be chosen at every
+            step), a bucket that is not a positive integer, or either option
+            given to the online back-end.
+        """
+        given = {k: self.backend_options[k] for k in HISTORY_OPTIONS if k in self.backend_options}
+        if self.backend not in BATCH_BACKENDS:
+            if given:
+                raise ValueError(f"back-end {self.backend!r} keeps no history: {', '.join(given)} apply to "
+                                 f"the batch back-ends {', '.join(BATCH_BACKENDS)}")
+            return None, None
+        values = {**HISTORY_OPTIONS, "capacity": int(self.n_steps), **given}
+        for key, value in values.items():
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"back-end option {key} must be a positive integer, got {value!r}")
+        if values["capacity"] < int(self.n_steps):
+            raise ValueError(f"history capacity {values['capacity']} is below the {self.n_steps} steps asked "
+                             "(an arm may be chosen at every step)")
+        return int(values["capacity"]), int(values["bucket"])
 
     def make_arm_beliefs(self, n_arms: int, n_features: int, n_labels: int, dtype=None) -> ArmBeliefs:
-        """All arms' beliefs under this experiment's model and back-end (room for ``n_steps`` observations)."""
+        """All arms' beliefs under this experiment's model and back-end (room for ``capacity`` observations)."""
+        capacity, _ = self.history_options()
+        options = {k: v for k, v in self.backend_options.items() if k not in HISTORY_OPTIONS}
         return arm_beliefs(
             self.backend,
             n_arms=n_arms,
             n_features=n_features,
             n_labels=n_labels,
-            capacity=int(self.n_steps),
+            capacity=capacity,
             model=self.model,
             prior_mean=self.prior_mean,
             prior_var=self.prior_var,
             model_options=self.model_options,
             dtype=dtype,
-            **self.backend_options,
+            **options,
         )
 
 
@@ -153,13 +196,24 @@ def simulate_policy(
     key: jax.Array,
     *,
     progress: tqdm | None = None,
+    bucket: int | None = None,
 ) -> PolicyResult:
-    """Run one policy over all runs and steps of ``draws`` (leading axes ``(run, step)``)."""
-    n_runs, n_steps, n_arms = draws.outcomes.shape
-    step = make_step(policy, arms)
-    dtype = draws.contexts.dtype
+    """Run one policy over all runs and steps of ``draws`` (leading axes ``(run, step)``).
 
-    def advance(carry, run_keys, chunk_draws, chunk_prefs, chunk_targets, chunk_t):
+    ``bucket`` is the smallest history buffer of a batch back-end (see the
+    module docstring); ``None`` keeps one buffer of ``arms.capacity`` rows.
+    """
+    n_runs, n_steps, n_arms = draws.outcomes.shape
+    dtype = draws.contexts.dtype
+    # A registered policy enters the compiled loop as an argument, so its hyperparameters are traced
+    # (bandits.policies.base.traced_hyperparameters); any other policy object is a compile-time constant.
+    leaves, treedef = jax.tree.flatten(policy)
+    traced = not (len(leaves) == 1 and leaves[0] is policy)
+    hyper = [jnp.asarray(leaf, dtype) for leaf in leaves] if traced else []
+
+    def advance(carry, hyper, run_keys, chunk_draws, chunk_prefs, chunk_targets, chunk_t):
+        step = make_step(jax.tree.unflatten(treedef, hyper) if traced else policy, arms)
+
         def one_run(c, run_key, run_draws):
             keys = jax.vmap(lambda t: jax.random.fold_in(run_key, t))(chunk_t)
             return jax.lax.scan(step, c, (keys, run_draws, chunk_prefs, chunk_targets, chunk_t))
@@ -176,21 +230,29 @@ def simulate_policy(
     carry = jax.tree.map(jnp.array, carry)  # own buffers, so donation is safe
     run_keys = jax.random.split(key, n_runs)
     length = chunk_length(n_steps)
-    records, compile_s, t0 = [], 0.0, time.perf_counter()
+    compiled, records, compile_s, t0 = {}, [], 0.0, time.perf_counter()
     for start in range(0, n_steps, length):
         sl = slice(start, start + length)
+        if bucket is not None and arms.capacity is not None:
+            counts = np.asarray(carry.counts)
+            held = int(counts.sum(axis=-1).max() if arms.pooled else counts.max())
+            size = bucket_capacity(min(held + length, arms.capacity), smallest=bucket, largest=arms.capacity)
+            if size != history_length(carry.state):
+                carry = carry._replace(state=resize_histories(carry.state, size))
         args = (
+            hyper,
             run_keys,
             jax.tree.map(lambda a: a[:, sl], draws),
             preferences[sl],
             targets[sl],
             jnp.arange(start, start + length),
         )
-        if start == 0:
+        shape = history_length(carry.state)
+        if shape not in compiled:  # once per history bucket (once in all for the online back-end)
             tc = time.perf_counter()
-            advance = advance.lower(carry, *args).compile()
-            compile_s = time.perf_counter() - tc
-        carry, rec = advance(carry, *args)
+            compiled[shape] = advance.lower(carry, *args).compile()
+            compile_s += time.perf_counter() - tc
+        carry, rec = compiled[shape](carry, *args)
         records.append(rec)
         if progress is not None:
             jax.block_until_ready(rec.choice)
@@ -238,6 +300,7 @@ def run_experiment(
     targets_j = jnp.asarray(targets, jnp.int32)
     draws = draw_experiment(key_env, env, targets_j, config.n_runs, config.mode)
     arms = config.make_arm_beliefs(instance.n_arms, instance.n_features, instance.n_outcomes, dtype)
+    _, bucket = config.history_options()
     prefs_j = jnp.asarray(preferences, dtype)
     results = {}
     bar = tqdm(total=config.n_steps * len(policies), desc="steps", unit="step", disable=not progress)
@@ -246,5 +309,5 @@ def run_experiment(
             bar.set_postfix_str(name)
             # Each policy has its own key stream (fixed by its name); the environment draws are shared.
             key_name = jax.random.fold_in(key_policy, zlib.crc32(name.encode()))
-            results[name] = simulate_policy(policy, arms, draws, prefs_j, targets_j, key_name, progress=bar)
+            results[name] = simulate_policy(policy, arms, draws, prefs_j, targets_j, key_name, progress=bar, bucket=bucket)
     return draws, results

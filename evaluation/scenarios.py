@@ -14,17 +14,17 @@ in a folder listed in ``$AIF_CMAB_SCENARIOS`` (``:``-separated), where it is
 found by name. Target names are mapped onto the instance's labels by name.
 """
 
+from __future__ import annotations
+
 import os
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-import numpy as np
-
-from bandits.instance import BanditInstance
-from bandits.policies import POLICIES, make_policy
-from bandits.preferences import ScheduledPreference
+# The names of the policies a scenario runs by default (bandits.policies.POLICIES, checked by a test):
+# written here so that finding and naming scenarios imports no JAX (the CLI's --help stays cheap).
+DEFAULT_POLICIES = ("aif", "ts", "ucb", "egreedy", "softmax", "oracle")
 
 _TOP_KEYS = {"name", "description", "n_steps", "n_runs", "mode", "backend", "seed", "prior", "preference", "policies",
              "model", "model_options", "backend_options"}
@@ -68,19 +68,23 @@ class Scenario:
     seed: int = 0
     prior_mean: float = 0.5
     prior_var: float = 5.0
-    policies: dict = field(default_factory=lambda: {name: {} for name in POLICIES})
+    policies: dict = field(default_factory=lambda: {name: {} for name in DEFAULT_POLICIES})
     model: str = "softmax_arm"
     model_options: dict = field(default_factory=dict)
     backend_options: dict = field(default_factory=dict)
 
-    def schedule(self, instance: BanditInstance, n_steps: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """``(T, F)`` preferences and ``(T,)`` targets on ``instance``'s labels."""
+    def schedule(self, instance, n_steps: int | None = None):
+        """``(T, F)`` preferences and ``(T,)`` targets (NumPy arrays) on a :class:`~bandits.instance.BanditInstance`'s labels."""
+        from bandits.preferences import ScheduledPreference
+
         indices = [instance.label_index(name) for name in self.targets]
         pref = ScheduledPreference(indices, instance.n_outcomes, period=self.period, p_target=self.p_target)
         return pref.table(self.n_steps if n_steps is None else n_steps)
 
     def make_policies(self, names=None) -> dict:
         """``name -> policy`` with this scenario's hyperparameters (all its policies when ``names`` is None)."""
+        from bandits.policies import make_policy
+
         names = list(self.policies) if names is None else names
         return {name: make_policy(name, **self.policies.get(name, {})) for name in names}
 
@@ -120,7 +124,7 @@ def load_scenario(path) -> Scenario:
     targets = pref.get("targets")
     if not targets or not all(isinstance(t, str) for t in targets):
         raise ValueError(f"{path}: preference.targets must be a non-empty list of label names")
-    policies = raw.get("policies", {name: {} for name in POLICIES})
+    policies = raw.get("policies", {name: {} for name in DEFAULT_POLICIES})
     try:
         scenario = Scenario(
             name=str(raw.get("name", path.stem)),
@@ -150,6 +154,7 @@ def load_scenario(path) -> Scenario:
         raise ValueError(f"{path}: prior.var must be positive, got {scenario.prior_var}")
     if not scenario.policies:
         raise ValueError(f"{path}: no policy given")
+    from bandits.policies import make_policy
     from inference.backend import check_backend
     from models import get_model
 
@@ -195,7 +200,15 @@ def get_scenario(name) -> Scenario:
     return load_scenario(known[name])
 
 
-#: The packaged scenarios, by name.
-SCENARIOS = {
-    path.stem: load_scenario(path) for path in sorted(_scenario_dirs()[-1].glob("*.toml")) if path.stem != "initial_trials"
-}
+def packaged_scenario_names() -> tuple[str, ...]:
+    """Names of the packaged scenarios, found without reading them."""
+    return tuple(p.stem for p in sorted(_scenario_dirs()[-1].glob("*.toml")) if p.stem != "initial_trials")
+
+
+def __getattr__(name):
+    """``SCENARIOS``, the packaged scenarios by name, read (and checked) on first use, not at import."""
+    if name == "SCENARIOS":
+        loaded = {stem: load_scenario(_scenario_dirs()[-1] / f"{stem}.toml") for stem in packaged_scenario_names()}
+        globals()["SCENARIOS"] = loaded
+        return loaded
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -140,6 +140,9 @@ def run_cell(cell: dict, out_dir: str) -> str:
     from bandits.policies import make_policy
     from bandits.scene.default import resolve_instance
     from evaluation.experiment import run_scenario
+    from models.compilation_cache import enable_compilation_cache
+
+    enable_compilation_cache()  # a worker process compiles a shape once; later cells of it read the cache
 
     config = cell_config(cell)
     hyper = {k: v for k, v in config.items() if k not in RUN_PARAMETERS}

@@ -9,54 +9,42 @@ pooled model). The EFE approximations of the
 outcome integrals are in :mod:`inference.outcome_integrals`.
 """
 
-from inference.arms import ArmBeliefs, arm_beliefs
-from inference.backend import BACKENDS, Backend, available_backends, check_backend, default_backend, get_backend
-from inference.belief import GaussianBelief, LatentBelief, SampleBelief, is_draws, moment_belief, prior_belief
-from inference.history import History, empty_history
-from inference.laplace import laplace_update, online_laplace
-from inference.laplace_mode import OutcomeLaplace, solve_all_outcomes, solve_outcome
-from inference.logit_space import LogitGaussian, cross_covariance, project
-from inference.predictive import (
-    LaplacePredictive,
-    laplace_outcomes,
-    laplace_predictive,
-    logit_gaussian,
-    outcome_moments,
-    sample_logits,
-    sample_outcome_probs,
-)
-from models import _config  # noqa: F401  (float64 by default)
+from inference._lazy import lazy_exports
 
-__all__ = [
-    "ArmBeliefs",
-    "BACKENDS",
-    "Backend",
-    "GaussianBelief",
-    "LatentBelief",
-    "arm_beliefs",
-    "default_backend",
-    "is_draws",
-    "History",
-    "SampleBelief",
-    "check_backend",
-    "empty_history",
-    "moment_belief",
-    "outcome_moments",
-    "LaplacePredictive",
-    "LogitGaussian",
-    "OutcomeLaplace",
-    "available_backends",
-    "cross_covariance",
-    "get_backend",
-    "laplace_outcomes",
-    "laplace_predictive",
-    "laplace_update",
-    "logit_gaussian",
-    "online_laplace",
-    "prior_belief",
-    "project",
-    "sample_logits",
-    "sample_outcome_probs",
-    "solve_all_outcomes",
-    "solve_outcome",
-]
+#: Public name -> the module that defines it (imported on first use: :mod:`inference._lazy`).
+_EXPORTS = {
+    "ArmBeliefs": "inference.arms",
+    "arm_beliefs": "inference.arms",
+    "BACKENDS": "inference.backend",
+    "Backend": "inference.backend",
+    "available_backends": "inference.backend",
+    "check_backend": "inference.backend",
+    "default_backend": "inference.backend",
+    "get_backend": "inference.backend",
+    "GaussianBelief": "inference.belief",
+    "LatentBelief": "inference.belief",
+    "SampleBelief": "inference.belief",
+    "is_draws": "inference.belief",
+    "moment_belief": "inference.belief",
+    "prior_belief": "inference.belief",
+    "History": "inference.history",
+    "empty_history": "inference.history",
+    "laplace_update": "inference.laplace",
+    "online_laplace": "inference.laplace",
+    "OutcomeLaplace": "inference.laplace_mode",
+    "solve_all_outcomes": "inference.laplace_mode",
+    "solve_outcome": "inference.laplace_mode",
+    "LogitGaussian": "inference.logit_space",
+    "cross_covariance": "inference.logit_space",
+    "project": "inference.logit_space",
+    "LaplacePredictive": "inference.predictive",
+    "laplace_outcomes": "inference.predictive",
+    "laplace_predictive": "inference.predictive",
+    "logit_gaussian": "inference.predictive",
+    "outcome_moments": "inference.predictive",
+    "sample_logits": "inference.predictive",
+    "sample_outcome_probs": "inference.predictive",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)

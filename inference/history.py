@@ -1,9 +1,14 @@
 """A fixed-capacity history of one arm's observations, for the batch back-ends.
 
 NUTS, SVI and the batch Laplace condition on an arm's whole history. To keep
-shapes static (one compilation per experiment), the history is a buffer of
-``capacity`` rows with a mask; the NumPyro program gives masked rows exactly
-zero log-likelihood (``numpyro.handlers.mask``).
+shapes static, the history is a buffer of ``capacity`` rows with a mask; the
+NumPyro program gives masked rows exactly zero log-likelihood
+(``numpyro.handlers.mask``), so the rows in use alone decide the posterior.
+
+An update costs in proportion to the buffer's length, not to the rows in use.
+The runner therefore grows the buffer in buckets (:func:`bucket_capacity`,
+:func:`resize_histories`): a few lengths, doubling, each compiled once, so an
+update costs about what the arm's data costs.
 """
 
 from typing import NamedTuple
@@ -69,3 +74,58 @@ def append(history: History, context: Array, outcome: Array, arm: Array | None =
         arms = jax.lax.dynamic_update_index_in_dim(arms, jnp.asarray(0 if arm is None else arm, jnp.int32), index, 0)
     new = History(contexts, outcomes, mask, index + 1, arms)
     return jax.tree.map(lambda old, upd: jnp.where(full, old, upd), history, new)
+
+
+def bucket_capacity(needed: int, *, smallest: int, largest: int) -> int:
+    """The bucket for ``needed`` rows: ``smallest * 2^j`` (the least that holds them), at most ``largest``.
+
+    Raises
+    ------
+    ValueError
+        If ``smallest`` is not positive or ``needed`` exceeds ``largest``.
+    """
+    if int(smallest) < 1:
+        raise ValueError(f"the smallest history bucket must be positive, got {smallest}")
+    if needed > largest:
+        raise ValueError(f"{needed} rows do not fit a history capacity of {largest}")
+    size = int(smallest)
+    while size < needed:
+        size *= 2
+    return min(size, int(largest))
+
+
+def history_length(state) -> int | None:
+    """Rows of the (first) history buffer inside a back-end state; ``None`` when it holds none."""
+    histories = [h for h in jax.tree.leaves(state, is_leaf=_is_history) if isinstance(h, History)]
+    return int(histories[0].mask.shape[-1]) if histories else None
+
+
+def resize_histories(state, capacity: int):
+    """``state`` with every :class:`History` in it padded (or cut) to ``capacity`` rows.
+
+    The buffers may carry leading batch axes (runs, arms). Padding adds masked
+    rows, which add exactly nothing to the log density, so the back-end's
+    belief is unchanged. Cutting keeps the first ``capacity`` rows and is only
+    valid when no history holds more (not checked here, as the counts may be traced).
+    """
+
+    def resize(leaf):
+        if not isinstance(leaf, History):
+            return leaf
+        rows = leaf.mask.shape[-1]
+
+        def fit(a, axis):
+            if capacity <= rows:
+                return jax.lax.slice_in_dim(a, 0, capacity, axis=axis)
+            widths = [(0, 0)] * a.ndim
+            widths[axis % a.ndim] = (0, capacity - rows)
+            return jnp.pad(a, widths)
+
+        arms = None if leaf.arms is None else fit(leaf.arms, -1)
+        return History(fit(leaf.contexts, -2), fit(leaf.outcomes, -1), fit(leaf.mask, -1), leaf.count, arms)
+
+    return jax.tree.map(resize, state, is_leaf=_is_history)
+
+
+def _is_history(node) -> bool:
+    return isinstance(node, History)

@@ -15,8 +15,10 @@ with ``U`` the NumPyro program's potential energy
 logistic arms (a log-concave likelihood and a Gaussian prior), so Newton's
 method with a backtracking line search, ``theta <- theta - t H^{-1} grad U``
 with ``t in {1, 1/2, ..., 2^-11}`` the largest that decreases ``U``
-(Armijo), converges; each solve starts from the previous MAP, so few
-iterations are needed. For a model that is not log-concave (a Dirichlet in
+(Armijo; within round-off of the minimum, where ``U`` cannot tell steps
+apart, the full step), converges; each solve starts from the previous MAP, so few
+iterations are needed, fewer still after a first step with the previous
+covariance (:func:`warm_start`). For a model that is not log-concave (a Dirichlet in
 stick-breaking coordinates, a hierarchical prior) ``H`` may be indefinite
 away from the mode: the step then uses ``H + tau I`` with the smallest shift
 of a doubling ladder that makes it positive definite (a modified Cholesky,
@@ -29,7 +31,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 from jax import Array
-from jax.scipy.linalg import cho_solve
+from jax.scipy.linalg import cho_solve, solve_triangular
 
 from inference.backend import Backend
 from inference.belief import GaussianBelief
@@ -37,6 +39,7 @@ from inference.history import History, append, empty_history
 from inference.model_density import FlatModel
 
 _STEPS = 0.5 ** jnp.arange(12.0)
+_ROUNDOFF = 100.0
 
 
 class BatchLaplaceState(NamedTuple):
@@ -96,13 +99,34 @@ def newton_map(flat: FlatModel, history: History, start: Array, *, tol: float, m
         direction = -cho_solve((chol, True), grad)
         steps = _STEPS.astype(theta.dtype)
         values = jax.vmap(lambda t: potential(theta + t * direction))(steps)
-        ok = values <= potential(theta) + 1e-4 * steps * jnp.dot(grad, direction)
+        value = potential(theta)
+        decrease = jnp.dot(grad, direction)  # predicted change of U for the full step (negative)
+        ok = values <= value + 1e-4 * steps * decrease
+        # Within round-off of the minimum U cannot tell steps apart: take the full step
+        # (otherwise the smallest step is taken again and again and Newton crawls).
+        roundoff = -decrease <= _ROUNDOFF * jnp.finfo(theta.dtype).eps * (1.0 + jnp.abs(value))
+        ok = ok.at[0].set(ok[0] | roundoff)
         t = jnp.where(jnp.any(ok), steps[jnp.argmax(ok)], steps[-1])
         new = theta + t * direction
         return new, grad_fn(new), it + 1
 
     theta, grad, n_iter = jax.lax.while_loop(cond, body, (start, grad_fn(start), jnp.asarray(0)))
     return theta, factor(hess_fn(theta)), jnp.max(jnp.abs(grad)), n_iter
+
+
+def warm_start(flat: FlatModel, history: History, mean: Array, cov: Array) -> Array:
+    r"""Start of Newton after one new row: a step with the previous inverse Hessian, kept if it lowers ``U``.
+
+    The previous MAP ``mu`` has ``grad U_old(mu) = 0`` and ``Sigma = H_old^{-1}``,
+    so ``mu - Sigma grad U_new(mu)`` is Newton's step on the new potential with
+    the old curvature: one gradient and one product, and usually within a
+    Newton iteration or two of the new MAP. It is taken only when it lowers
+    ``U_new``; Newton then converges to the same MAP from either point.
+    """
+    potential = lambda th: flat.potential(th, history)  # noqa: E731
+    value, grad = jax.value_and_grad(potential)(mean)
+    step = mean - cov @ grad
+    return jnp.where(potential(step) < value, step, mean)
 
 
 def batch_laplace(flat: FlatModel, capacity: int, n_features: int, *, tol: float | None = None, max_iter: int = 50) -> Backend:
@@ -132,9 +156,10 @@ def batch_laplace(flat: FlatModel, capacity: int, n_features: int, *, tol: float
         hist = append(state.history, context, outcome, arm)
         dtype = state.mean.dtype
         tolerance = (1e-9 if jnp.finfo(dtype).bits >= 64 else 1e-4) if tol is None else tol
-        theta, chol, grad_norm, n_iter = newton_map(flat, hist, state.mean, tol=tolerance, max_iter=max_iter)
-        eye = jnp.eye(theta.shape[0], dtype=dtype)
-        cov = cho_solve((chol, True), eye)
+        start = warm_start(flat, hist, state.mean, state.cov)
+        theta, chol, grad_norm, n_iter = newton_map(flat, hist, start, tol=tolerance, max_iter=max_iter)
+        chol_inv = solve_triangular(chol, jnp.eye(theta.shape[0], dtype=dtype), lower=True)
+        cov = chol_inv.T @ chol_inv  # H^{-1} = L^{-T} L^{-1}: one triangular solve, then a product
         return BatchLaplaceState(hist, theta, 0.5 * (cov + cov.T), grad_norm, n_iter.astype(jnp.int32))
 
     def belief(state: BatchLaplaceState) -> GaussianBelief:

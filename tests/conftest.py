@@ -4,7 +4,11 @@ import os
 
 os.environ.setdefault("JAX_ENABLE_X64", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
-# The default instance is built once per test session into a private cache (not ~/.cache).
+# Compilations persist across test runs in the user cache folder (models.compilation_cache);
+# the default instance is built once per test session into a private cache (not ~/.cache).
+from models.compilation_cache import cache_folder, enable_compilation_cache  # noqa: E402
+
+os.environ.setdefault("AIF_CMAB_JAX_CACHE", str(cache_folder() or "off"))
 os.environ.setdefault("AIF_CMAB_CACHE", __import__("tempfile").mkdtemp(prefix="aif-cmab-cache-"))
 
 import jax  # noqa: E402
@@ -18,6 +22,7 @@ from inference import GaussianBelief, laplace_update, prior_belief  # noqa: E402
 from models import flatten_theta, softmax_arm, unflatten_theta  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+enable_compilation_cache()
 
 
 def dense_laplace(neg_log_post, theta0):

@@ -5,7 +5,7 @@ import pytest
 from naive_reference import naive_decision, naive_efe, naive_update
 
 from bandits import expected_free_energy, synthetic_instance
-from evaluation.bench import _agent_state, _preference, bench_scaling, format_table
+from evaluation.bench import _agent_state, _preference, bench_scaling, bench_update_growth, format_table, verdict
 from inference import laplace_update
 
 
@@ -51,3 +51,16 @@ def test_scaling_and_table_run_on_tiny_sizes():
     }
     table = format_table(fake)
     assert "2.00 ms" in table and "<= 1 ms" in table and "5000x" in table and "ts K=3" in table
+    assert "<= 1 ms: missed" in table and "<= 20 s: missed" in table and ">= 1000x: met" in table
+    fake["backends"] = {"vi": {"wall_s": 100.0, "compile_s": 9.0, "runs": 100, "steps": 150},
+                        "nuts": {"wall_s": 400.0, "compile_s": 30.0, "runs": 100, "steps": 150}}
+    fake["update_growth"] = {"backend": "laplace-batch", "runs": 100, "update_s": {"16": 0.01, "128": 0.2}}
+    table = format_table(fake)
+    assert "<= 120 s: met" in table and "<= 300 s: missed" in table and "buffer 128" in table and "200.0 ms" in table
+
+
+def test_verdict_and_update_growth_on_tiny_sizes():
+    assert verdict(0.9, 1.0) == "met" and verdict(1.1, 1.0) == "missed"
+    assert verdict(1200.0, 1000.0, larger_is_better=True) == "met"
+    growth = bench_update_growth(lengths=(4, 8), n_runs=2, repeats=1)
+    assert set(growth["update_s"]) == {"4", "8"} and all(v > 0 for v in growth["update_s"].values())

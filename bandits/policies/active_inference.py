@@ -10,10 +10,11 @@ import jax
 import jax.numpy as jnp
 
 from bandits.efe import METHODS, all_arms_efe
-from bandits.policies.base import DecisionView, PolicyInfo, sample_arm
+from bandits.policies.base import DecisionView, PolicyInfo, sample_arm, traced_hyperparameters
 from inference.outcome_integrals import get_integrals
 
 
+@traced_hyperparameters("gamma")
 @dataclass(frozen=True)
 class ActiveInference:
     """Active-inference arm selection.

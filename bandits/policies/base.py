@@ -5,13 +5,46 @@ contexts of this step, the agent's beliefs (a pytree stacked over arms), the
 preference, and the running statistics of rewards. It never sees a back-end.
 Every policy returns the same :class:`PolicyInfo` structure so that results of
 all policies stack; fields a policy does not compute are NaN.
+
+A policy is a pytree (:func:`traced_hyperparameters`): its numeric
+hyperparameters (epsilon, tau, c, gamma) are leaves, traced when the runner
+passes the policy into its compiled loop, and its other fields (an EFE
+approximation's name, a sample count) are static. A sweep over a
+hyperparameter therefore reuses one compilation.
 """
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 from jax import Array
+
+
+def traced_hyperparameters(*names: str):
+    """Class decorator: register a frozen policy dataclass as a pytree whose fields ``names`` are its leaves.
+
+    The other fields are static (part of the compiled function's identity).
+    Rebuilding from leaves skips ``__post_init__``: the hyperparameters were
+    checked when the policy was made, and traced values cannot be.
+    """
+
+    def register(cls):
+        static = tuple(f.name for f in dataclasses.fields(cls) if f.name not in names)
+
+        def flatten(policy):
+            return tuple(getattr(policy, n) for n in names), tuple(getattr(policy, n) for n in static)
+
+        def unflatten(aux, leaves):
+            policy = object.__new__(cls)
+            for name, value in (*zip(static, aux), *zip(names, leaves)):
+                object.__setattr__(policy, name, value)
+            return policy
+
+        jax.tree_util.register_pytree_node(cls, flatten, unflatten)
+        return cls
+
+    return register
 
 
 class DecisionView(NamedTuple):

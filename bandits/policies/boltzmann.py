@@ -7,9 +7,10 @@ from dataclasses import dataclass
 
 import jax
 
-from bandits.policies.base import DecisionView, PolicyInfo, empirical_means, sample_arm
+from bandits.policies.base import DecisionView, PolicyInfo, empirical_means, sample_arm, traced_hyperparameters
 
 
+@traced_hyperparameters("tau")
 @dataclass(frozen=True)
 class Boltzmann:
     """Boltzmann exploration with temperature ``tau`` (paper: 0.1)."""

@@ -7,9 +7,10 @@ highest empirical mean (ties uniformly):
 
 from dataclasses import dataclass
 
-from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, empirical_means, sample_arm
+from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, empirical_means, sample_arm, traced_hyperparameters
 
 
+@traced_hyperparameters("epsilon")
 @dataclass(frozen=True)
 class EpsilonGreedy:
     """Epsilon-greedy with exploration rate ``epsilon`` (paper: 0.3)."""

@@ -6,9 +6,10 @@ realised regret. It reads ``view.true_psi``, which only a simulation provides.
 
 from dataclasses import dataclass
 
-from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, sample_arm
+from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, sample_arm, traced_hyperparameters
 
 
+@traced_hyperparameters()
 @dataclass(frozen=True)
 class Oracle:
     """Best-fit optimal selection (needs the simulator's ``true_psi``)."""

@@ -10,10 +10,11 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 
-from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, sample_arm
+from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, sample_arm, traced_hyperparameters
 from inference.predictive import sample_outcome_probs
 
 
+@traced_hyperparameters()
 @dataclass(frozen=True)
 class ThompsonSampling:
     """Thompson sampling on ``p(f_p | theta_k, x_k)`` (no hyperparameters)."""

@@ -12,9 +12,10 @@ from dataclasses import dataclass
 
 import jax.numpy as jnp
 
-from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, empirical_means, sample_arm
+from bandits.policies.base import DecisionView, PolicyInfo, argmax_set, empirical_means, sample_arm, traced_hyperparameters
 
 
+@traced_hyperparameters("c")
 @dataclass(frozen=True)
 class UCB:
     """Upper confidence bound with exploration weight ``c`` (paper: 0.8)."""

@@ -1,0 +1,130 @@
+"""Compile once: JAX's persistent compilation cache, policy hyperparameters traced, and a CLI that imports no JAX to parse.
+
+Reuse is checked by what the cache folder holds, not by timing: a compilation
+that is reused writes no new entry.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import pytest
+
+from bandits import make_policy
+from bandits.policies import POLICIES
+
+
+def _run(script: str, env: dict | None = None) -> str:
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          env=env or dict(os.environ), timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done.stdout
+
+
+CACHE_SCRIPT = """
+import warnings, jax, jax.numpy as jnp
+from models.compilation_cache import enable_compilation_cache
+with warnings.catch_warnings(record=True) as w:
+    warnings.simplefilter("always")
+    path = enable_compilation_cache({folder!r}, min_compile_seconds=0)
+print("PATH", path, "WARN", " | ".join(str(x.message) for x in w))
+f = jax.jit(lambda x: jnp.linalg.cholesky(x @ x.T + 3.0 * jnp.eye(x.shape[0])).sum())
+print("VALUE", float(f(jnp.ones((60, 60)))))
+"""
+
+
+def test_compilation_cache_writes_entries_and_skips_an_unusable_folder(tmp_path):
+    """A usable folder receives the compiled executable; a file in its place is a warning, not a crash."""
+    env = dict(os.environ, JAX_ENABLE_X64="1")
+    folder = tmp_path / "jax"
+    first = _run(CACHE_SCRIPT.format(folder=str(folder)), env)
+    assert f"PATH {folder}" in first
+    assert [p for p in folder.rglob("*") if p.is_file()], "no compilation written to the cache folder"
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    second = _run(CACHE_SCRIPT.format(folder=str(blocker)), env)
+    assert "PATH None" in second and "not usable" in second and "VALUE" in second
+    off = _run("from models.compilation_cache import cache_folder; print(cache_folder())",
+               dict(env, AIF_CMAB_JAX_CACHE="off"))
+    assert off.strip() == "None"
+    moved = _run("from models.compilation_cache import cache_folder; print(cache_folder())",
+                 dict(env, AIF_CMAB_JAX_CACHE=str(tmp_path / "elsewhere")))
+    assert moved.strip() == str(tmp_path / "elsewhere")
+
+
+def test_a_corrupt_cache_entry_is_skipped_not_fatal(tmp_path):
+    """Every entry of a filled cache overwritten with garbage: the same function still compiles and runs."""
+    env = dict(os.environ, JAX_ENABLE_X64="1")
+    folder = tmp_path / "jax"
+    _run(CACHE_SCRIPT.format(folder=str(folder)), env)
+    for path in (p for p in folder.rglob("*") if p.is_file()):
+        path.write_bytes(b"not an XLA executable")
+    again = _run(CACHE_SCRIPT.format(folder=str(folder)), env)
+    assert "VALUE" in again
+
+
+def test_policies_are_pytrees_of_their_numeric_hyperparameters():
+    assert jax.tree.leaves(make_policy("egreedy", epsilon=0.2)) == [0.2]
+    assert jax.tree.leaves(make_policy("ucb", c=0.5)) == [0.5]
+    assert jax.tree.leaves(make_policy("softmax", tau=0.3)) == [0.3]
+    aif = make_policy("aif", gamma=12.0, method="mc", n_samples=64)
+    assert jax.tree.leaves(aif) == [12.0]
+    back = jax.tree.unflatten(jax.tree.structure(aif), [7.0])
+    assert (back.gamma, back.method, back.n_samples) == (7.0, "mc", 64)
+    assert jax.tree.leaves(make_policy("ts")) == [] and jax.tree.leaves(make_policy("oracle")) == []
+    with pytest.raises(ValueError, match="epsilon must be in"):
+        make_policy("egreedy", epsilon=1.5)  # the checks still run when a policy is made
+
+
+SWEEP_SCRIPT = """
+import json, os
+from models.compilation_cache import enable_compilation_cache
+enable_compilation_cache(os.environ["CACHE"], min_compile_seconds=0)
+from bandits import make_policy, synthetic_instance
+from evaluation import ExperimentConfig, run_experiment
+from evaluation.scenarios import get_scenario
+instance = synthetic_instance(5, n_arms=3, n_features=2, n_pixels=40)
+prefs, targets = get_scenario("stationary").schedule(instance, 12)
+config = ExperimentConfig(n_runs=8, n_steps=12, seed=4)
+out = {}
+cells = (("egreedy", {"epsilon": 0.05}), ("egreedy", {"epsilon": 0.9}), ("softmax", {"tau": 0.05}), ("softmax", {"tau": 5.0}))
+for name, params in cells:
+    _, res = run_experiment(instance, {name: make_policy(name, **params)}, prefs, targets, config, progress=False)
+    entries = sum(len(files) for _, _, files in os.walk(os.environ["CACHE"]))
+    out.setdefault(name, []).append({"entries": entries, "choices": res[name].choice.tolist()})
+print("RESULT", json.dumps(out))
+"""
+
+
+def test_a_second_sweep_cell_with_other_hyperparameters_compiles_nothing(tmp_path):
+    """Cells that differ only in epsilon (or tau) share one compiled loop, and each still uses its own value."""
+    env = dict(os.environ, JAX_ENABLE_X64="1", CACHE=str(tmp_path / "jax"))
+    result = json.loads(_run(SWEEP_SCRIPT, env).split("RESULT", 1)[1])
+    for name in ("egreedy", "softmax"):
+        first, second = result[name]
+        assert second["entries"] == first["entries"], f"{name}: the second cell compiled something"
+        assert first["choices"] != second["choices"], f"{name}: the second cell's hyperparameter was not used"
+    assert result["softmax"][0]["entries"] > result["egreedy"][1]["entries"]  # another policy compiles its own loop
+
+
+def test_the_cli_parses_and_lists_scenarios_without_importing_jax():
+    """``aif-cmab --help`` and argument errors are answered before JAX, NumPyro or xarray load."""
+    out = _run(
+        "import sys\n"
+        "from evaluation.cli import build_parser\n"
+        "build_parser().format_help()\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'numpyro', 'xarray', 'numpy')))\n"
+    )
+    assert out.strip() == "[]"
+    bad = subprocess.run([sys.executable, "-m", "evaluation.cli", "run", "--runs", "many"], capture_output=True,
+                         text=True, timeout=60)
+    assert bad.returncode == 2 and "invalid int value" in bad.stderr
+
+
+def test_scenario_default_policies_are_the_registered_ones():
+    """The scenarios' default policy names (kept JAX-free for the CLI) are the policy registry's."""
+    from evaluation.scenarios import DEFAULT_POLICIES
+
+    assert DEFAULT_POLICIES == tuple(POLICIES)
