@@ -240,6 +240,28 @@ class Agent:
             attrs={"aif_cmab_agent": json.dumps(config)},
         )
 
+    def to_arviz(self, n_draws: int = 500, seed: int = 0, *, arm_names=None, feature_names=None):
+        """The arms' beliefs as an ArviZ DataTree (``posterior`` group; :func:`inference.beliefs_to_datatree`).
+
+        A Gaussian belief gives ``n_draws`` draws from ``seed``; a NUTS belief
+        its own draws. Before any observation it is the prior. Its attributes
+        name the model and the back-end, so two agents' trees can be compared
+        with ``az.plot_forest([tree_a, tree_b])``.
+
+        Raises
+        ------
+        ValueError
+            For ``n_draws <= 0`` or names that do not match the sizes.
+        """
+        from inference.posterior_tree import beliefs_to_datatree
+
+        labels = None if self.model.binary or not self.model.softmax_layout else self.label_names
+        return beliefs_to_datatree(
+            self.belief, n_draws=n_draws, seed=seed, arm_names=arm_names, label_names=labels,
+            feature_names=feature_names,
+            attrs={"model": self.model.name, "backend": self.backend_name, "observations": int(self.counts.sum())},
+        )
+
     def save(self, path) -> None:
         """Write the state to netCDF (netCDF4 engine)."""
         self.to_dataset().to_netcdf(path, engine="netcdf4")

@@ -27,8 +27,8 @@ def atomic_path(path):
             os.remove(tmp)
 
 
-def write_netcdf(ds: xr.Dataset, path, encoding: dict | None = None) -> Path:
-    """Write ``ds`` atomically (:func:`atomic_path`) with the netCDF4 engine."""
+def write_netcdf(ds: xr.Dataset | xr.DataTree, path, encoding: dict | None = None) -> Path:
+    """Write ``ds`` (a Dataset, or a DataTree as netCDF groups) atomically (:func:`atomic_path`) with the netCDF4 engine."""
     with atomic_path(path) as tmp:
         ds.to_netcdf(tmp, engine="netcdf4", encoding=encoding)
     return Path(path)

@@ -150,7 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
         "histories, evaluates the EFE of every arm under every approximation, and compares it with a reference "
         "(Monte Carlo over long NUTS draws, checked by ArviZ r_hat and ESS): relative EFE error, rank agreement of "
         "the arms, agreement of the chosen arm, KL between the action distributions, and the regret when each pair "
-        "drives the agent. Writes OUT/efe_analysis.nc (dims state, arm, backend, approximation), OUT/summary.md "
+        "drives the agent. Writes OUT/efe_analysis.nc (an ArviZ DataTree: posterior and sample_stats of the reference "
+        "NUTS draws, groups efe, efe_error, metrics, states), OUT/summary.md "
         "and the figures.",
     )
     efe.add_argument("--out", default="results/efe", help="folder to write (default: results/efe)")
@@ -165,6 +166,9 @@ def build_parser() -> argparse.ArgumentParser:
     efe.add_argument("--model-option", action="append", default=[], metavar="KEY=VALUE", help="a hyperparameter of the model, repeatable")
     efe.add_argument("--approximations", default="laplace,mc,unscented,probit,laplace-bridge", help="EFE approximations (default: all five)")
     efe.add_argument("--reference-draws", type=int, default=500, help="reference NUTS draws per chain, 2 chains (default: 500)")
+    efe.add_argument("--keep-draws", type=int, default=100,
+                     help="reference NUTS draws per chain kept in efe_analysis.nc's posterior group, evenly thinned; "
+                     "0 keeps none (r_hat and ESS always use all of them; default: 100)")
     efe.add_argument("--regret-runs", type=int, default=10, help="runs of the experiment each pair drives, 0 to skip (default: 10)")
     efe.add_argument("--regret-steps", type=int, default=40, help="steps of that experiment (default: 40)")
     efe.add_argument("--seed", type=int, default=0, help="PRNG seed (default: 0)")
@@ -387,9 +391,8 @@ def _combine(args) -> int:
 def _analyze_efe(args) -> int:
     from pathlib import Path
 
-    from evaluation.efe_analysis import AnalysisConfig, analyze_efe, summary_markdown, summary_table
+    from evaluation.efe_analysis import AnalysisConfig, analyze_efe, summary_markdown, summary_table, write_analysis
     from evaluation.efe_plots import plot_all
-    from evaluation.results import write_netcdf
 
     def names(text):
         return tuple(s.strip() for s in text.split(",") if s.strip())
@@ -399,9 +402,10 @@ def _analyze_efe(args) -> int:
     except ValueError:
         raise ValueError(f"--state-steps must be comma-separated integers, got {args.state_steps!r}") from None
     sizes = dict(n_runs=args.runs, state_steps=steps, reference_draws=args.reference_draws,
-                 regret_runs=args.regret_runs, regret_steps=args.regret_steps)
+                 regret_runs=args.regret_runs, regret_steps=args.regret_steps, keep_draws=args.keep_draws)
     if args.quick:
         sizes = dict(n_runs=1, state_steps=(3, 10), reference_draws=200, reference_warmup=150, regret_runs=2, regret_steps=6,
+                     keep_draws=min(args.keep_draws, 50),
                      backend_options={"nuts": {"num_warmup": 50, "num_samples": 100}, "vi": {"num_steps": 200}},
                      runner_options={"nuts": {"num_warmup": 10, "num_samples": 20}, "vi": {"num_steps": 20}})
     from inference.backend import BATCH_BACKENDS, default_backend
@@ -414,7 +418,7 @@ def _analyze_efe(args) -> int:
     instance = _instance(args.instance)
     ds = analyze_efe(instance, config, progress=not args.quiet)
     out = Path(args.out)
-    path = write_netcdf(ds, out / "efe_analysis.nc")
+    path = write_analysis(ds, out / "efe_analysis.nc")
     figures = plot_all(ds, out)
     table = summary_table(ds).to_dataframe()
     (out / "summary.md").write_text(summary_markdown(ds))

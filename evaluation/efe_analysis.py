@@ -24,6 +24,15 @@ space of its sites.
    ``KL(q_ref(a) || q(a))`` between the action distributions
    ``q(a) = softmax(-gamma G)``, and the final regret when the pair drives
    the agent (a short experiment per pair on the same draws).
+
+In memory the analysis is one Dataset (:func:`analyze_efe`). On disk
+(:func:`write_analysis`) it is an ArviZ DataTree in netCDF groups:
+``posterior`` (the reference NUTS draws, dims ``chain, draw, state, arm`` and
+the parameter's dims, thinned to ``keep_draws`` per chain), ``sample_stats``
+(their divergences, acceptance, tree depth and step size), ``efe`` (G, risk,
+ambiguity, q per pair, and the reference's), ``efe_error``, ``metrics`` and
+``states``; :func:`open_analysis` reads it (and the older one-group files)
+back into the Dataset.
 """
 
 import json
@@ -55,6 +64,25 @@ from models import code_outcome, code_preference, get_model
 #: Draws of a Gaussian belief of a model other than the softmax arm (as :func:`inference.arms.arm_beliefs`).
 BELIEF_DRAWS = 512
 
+#: Reference draws kept per chain in the analysis file (thinned evenly; r_hat and ESS use all of them).
+KEEP_DRAWS = 100
+
+#: Title of an analysis file (``attrs["title"]``).
+TITLE = "aif-cmab EFE approximation analysis"
+
+#: The groups of an analysis file and the variables of the in-memory Dataset each holds.
+GROUPS = {
+    "efe": ("G", "risk", "ambiguity", "q", "G_ref", "G_ref_se", "q_ref"),
+    "efe_error": ("relative_error",),
+    "metrics": ("choice_agreement", "rank_agreement", "action_kl", "final_regret", "regret_seconds",
+                "reference_rhat", "reference_ess_bulk"),
+    "states": ("n_obs", "history_context", "history_observed", "history_mask", "context", "preference"),
+}
+
+#: In-memory name -> ``sample_stats`` name of the reference NUTS run's statistics.
+SAMPLE_STATS = {"ref_diverging": "diverging", "ref_accept_prob": "acceptance_rate", "ref_tree_depth": "tree_depth",
+                "ref_step_size": "step_size"}
+
 #: Options of the batch back-ends when they refit a state from the prior.
 ANALYSIS_OPTIONS = {"nuts": {"num_warmup": 200, "num_samples": 200}, "vi": {"num_steps": 1000}}
 
@@ -78,6 +106,8 @@ class AnalysisConfig:
     runner_options : back-end -> options in the regret runs (the runner's defaults when empty).
     model : a registered arm model with one parameter per arm.
     model_options : further hyperparameters of its program.
+    keep_draws : reference draws kept per chain in the file (evenly thinned; 0 keeps none).
+        r_hat and ESS are computed from all of them first.
     """
 
     scenario: str = "dynamic"
@@ -97,8 +127,11 @@ class AnalysisConfig:
     runner_options: dict = field(default_factory=dict)
     model: str = "softmax_arm"
     model_options: dict = field(default_factory=dict)
+    keep_draws: int = KEEP_DRAWS
 
     def __post_init__(self):
+        if isinstance(self.keep_draws, bool) or not isinstance(self.keep_draws, int) or self.keep_draws < 0:
+            raise ValueError(f"keep_draws must be an integer >= 0 (0 drops the reference draws), got {self.keep_draws!r}")
         for name in self.backends:
             check_backend(name)
         model = get_model(self.model)
@@ -229,9 +262,19 @@ def fit_beliefs(name: str, histories: History, prior: GaussianBelief, key, optio
     return _map_states(fn, histories, key)
 
 
+class ReferenceRun(NamedTuple):
+    """The reference NUTS run per (state, arm): draws ``(S, K, chains, draws, D)`` and per-draw statistics."""
+
+    draws: np.ndarray
+    diverging: np.ndarray  # (S, K, chains, draws) bool
+    accept_prob: np.ndarray  # (S, K, chains, draws)
+    num_steps: np.ndarray  # (S, K, chains, draws) leapfrog steps
+    step_size: np.ndarray  # (S, K, chains) adapted
+
+
 def reference_draws(histories: History, prior: GaussianBelief, key, config: AnalysisConfig, prior_mean=0.5, prior_var=5.0,
-                    n_outcomes: int | None = None):
-    """Long NUTS draws per (state, arm) of the (unconstrained) latent: ``(S, K, chains, draws, D)``."""
+                    n_outcomes: int | None = None) -> ReferenceRun:
+    """Long NUTS runs per (state, arm) of the (unconstrained) latent, with the sampler's statistics."""
     n_features = histories.contexts.shape[-1]
     if config.model == "softmax_arm":
         n_outcomes = prior.mean.shape[-1] // (n_features + 1)
@@ -240,13 +283,15 @@ def reference_draws(histories: History, prior: GaussianBelief, key, config: Anal
     def chain(k, hist):
         k_init, k_run = jax.random.split(k)
         start = prior.mean + jnp.sqrt(jnp.diag(prior.cov)) * jax.random.normal(k_init, prior.mean.shape, prior.mean.dtype)
-        return run_nuts(flat, k_run, hist, start, jnp.asarray(0.1, prior.mean.dtype), jnp.diag(prior.cov),
-                        num_warmup=config.reference_warmup, num_samples=config.reference_draws, max_tree_depth=6)[0]
+        draws, diverging, accept, steps, step_size, _ = run_nuts(
+            flat, k_run, hist, start, jnp.asarray(0.1, prior.mean.dtype), jnp.diag(prior.cov),
+            num_warmup=config.reference_warmup, num_samples=config.reference_draws, max_tree_depth=6)
+        return draws, diverging, accept, steps, step_size
 
     def fn(k, hist):
         return jax.vmap(chain, in_axes=(0, None))(jax.random.split(k, config.reference_chains), hist)
 
-    return _map_states(fn, histories, key)
+    return ReferenceRun(*(np.asarray(a) for a in _map_states(fn, histories, key)))
 
 
 def _reference_efe(draws, contexts, log_pref, to_belief=lambda b: b):
@@ -299,10 +344,11 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
 
     t0 = time.perf_counter()
     bar.set_postfix_str("reference NUTS")
-    ref = np.asarray(reference_draws(states.histories, prior, key_ref, config, spec.prior_mean, spec.prior_var, instance.n_outcomes))
-    tree = az.from_dict({"posterior": {"theta": np.moveaxis(ref, (2, 3), (0, 1))}}, dims={"theta": ["state", "arm", "coef"]})
-    rhat = az.rhat(tree)["theta"].max("coef").values
-    ess = az.ess(tree, method="bulk")["theta"].min("coef").values
+    run = reference_draws(states.histories, prior, key_ref, config, spec.prior_mean, spec.prior_var, instance.n_outcomes)
+    ref = run.draws
+    posterior = xr.Dataset({"latent": (("chain", "draw", "state", "arm", "latent_dim"), np.moveaxis(ref, (2, 3), (0, 1)))})
+    rhat = az.rhat(posterior)["latent"].max("latent_dim").values
+    ess = az.ess(posterior, method="bulk")["latent"].min("latent_dim").values
     g_ref, g_ref_se, q_ref = (np.asarray(a) for a in _reference_efe(jnp.asarray(ref), contexts, log_pref, to_belief))
     timings["reference"] = time.perf_counter() - t0
     bar.update(1)
@@ -355,6 +401,23 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
     bar.close()
 
     dims4 = ("state", "arm", "backend", "approximation")
+    keep = np.unique(np.linspace(0, ref.shape[3] - 1, min(config.keep_draws, ref.shape[3])).round().astype(int))
+    kept = {}
+    if keep.size:
+        draws = np.moveaxis(ref[:, :, :, keep], (2, 3), (0, 1))  # (chain, draw, state, arm, D)
+        if model.softmax_layout and not model.binary and draws.shape[-1] == (instance.n_features + 1) * n_out:
+            name, dims = "theta", ("coef", "outcome")
+            draws = draws.reshape(draws.shape[:-1] + (instance.n_features + 1, n_out))
+        else:
+            name, dims = "latent", ("latent_dim",)
+        kept[f"ref_{name}"] = (("chain", "draw", "state", "arm") + dims, draws)
+        stat_dims = ("chain", "draw", "state", "arm")
+        kept["ref_diverging"] = (stat_dims, np.moveaxis(run.diverging[:, :, :, keep], (2, 3), (0, 1)).astype(np.int8))
+        kept["ref_accept_prob"] = (stat_dims, np.moveaxis(run.accept_prob[:, :, :, keep], (2, 3), (0, 1)))
+        depth = np.ceil(np.log2(np.asarray(run.num_steps[:, :, :, keep], float) + 1.0)).astype(np.int16)
+        kept["ref_tree_depth"] = (stat_dims, np.moveaxis(depth, (2, 3), (0, 1)))
+        step = np.broadcast_to(run.step_size[:, :, :, None], run.accept_prob[:, :, :, keep].shape)
+        kept["ref_step_size"] = (stat_dims, np.moveaxis(step, (2, 3), (0, 1)))
     ds = xr.Dataset(
         {
             "G": (dims4, out["G"]),
@@ -378,6 +441,7 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
             "action_kl": (("state", "backend", "approximation"), kl),
             "final_regret": (("backend", "approximation", "regret_run"), regret),
             "regret_seconds": (("backend", "approximation"), regret_seconds),
+            **kept,
         },
         coords={
             "state": np.arange(n_states),
@@ -388,13 +452,17 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
             "approximation": list(config.approximations),
             "outcome": outcome_names,
             "regret_run": np.arange(regret.shape[-1]),
+            **({"chain": np.arange(ref.shape[2]), "draw": np.arange(keep.size), "kept_draw": ("draw", keep),
+                "coef": [f"pc{i + 1}" for i in range(instance.n_features)] + ["bias"]} if keep.size else {}),
         },
     )
+    if "ref_latent" in ds:
+        ds = ds.drop_vars("coef")
     ds["history_observed"].attrs["long_name"] = "labels seen at the arm before the state (rows with history_mask 1)"
     ds["relative_error"].attrs["long_name"] = "(G - G_ref) / |G_ref|, G_ref: MC over long NUTS draws"
     ds["action_kl"].attrs["long_name"] = "KL(softmax(-gamma G_ref) || softmax(-gamma G)) over arms"
     ds.attrs.update({
-        "title": "aif-cmab EFE approximation analysis",
+        "title": TITLE,
         "config": json.dumps(asdict(config)),
         "timings": json.dumps(timings),
         "versions": json.dumps(package_versions()),
@@ -416,16 +484,6 @@ def summary_table(ds: xr.Dataset) -> xr.Dataset:
         "final_regret_se": regret.std("regret_run", ddof=1) / np.sqrt(n.where(n > 1)),
         "regret_seconds": ds["regret_seconds"],
     })
-
-
-def error_tree(ds: xr.Dataset) -> xr.DataTree:
-    """The relative EFE errors as an ArviZ DataTree: every (state, arm) is a draw of the error distribution."""
-    rel = ds["relative_error"].stack(sample=("state", "arm")).transpose("backend", "approximation", "sample").values
-    data = {
-        approx: np.moveaxis(rel[:, j], 0, -1)[None]  # (chain=1, draw, backend)
-        for j, approx in enumerate(ds["approximation"].values)
-    }
-    return az.from_dict({"posterior": data}, dims={a: ["backend"] for a in data}, coords={"backend": list(ds["backend"].values)})
 
 
 def summary_markdown(ds: xr.Dataset) -> str:
@@ -453,3 +511,78 @@ def summary_markdown(ds: xr.Dataset) -> str:
                               "choice agreement", "KL q(a)", "final regret", "regret run s"]),
         "",
     ])
+
+
+def analysis_tree(ds: xr.Dataset) -> xr.DataTree:
+    """The analysis Dataset as an ArviZ DataTree: the groups of :data:`GROUPS`, ``posterior`` and ``sample_stats``.
+
+    The root holds the attributes (config, timings, versions, provenance).
+    ``posterior`` holds the kept reference draws as ``theta`` (softmax arm:
+    dims ``chain, draw, state, arm, coef, outcome``) or ``latent`` (another
+    model's unconstrained latent), absent when none were kept.
+    """
+    children = {group: xr.DataTree(ds[[v for v in names if v in ds]]) for group, names in GROUPS.items()}
+    draws = [v for v in ("ref_theta", "ref_latent") if v in ds]
+    if draws:
+        posterior = ds[draws].rename({v: v.removeprefix("ref_") for v in draws})
+        posterior.attrs["description"] = ("reference NUTS draws per (state, arm), thinned evenly "
+                                          "(kept_draw: each draw's index in its chain)")
+        children["posterior"] = xr.DataTree(posterior)
+        stats = ds[[v for v in SAMPLE_STATS if v in ds]].rename({k: v for k, v in SAMPLE_STATS.items() if k in ds})
+        children["sample_stats"] = xr.DataTree(stats)
+    root = xr.Dataset(attrs=ds.attrs)
+    return xr.DataTree(root, children=children)
+
+
+def write_analysis(ds: xr.Dataset, path):
+    """Write the analysis atomically as netCDF groups (:func:`analysis_tree`); returns the path."""
+    from bandits.netcdf import write_netcdf
+
+    return write_netcdf(analysis_tree(ds), path)
+
+
+def open_analysis(path) -> xr.Dataset:
+    """Read an analysis file (grouped, or an older one-group file) back into the in-memory Dataset.
+
+    Raises
+    ------
+    ValueError
+        For a missing file, or a file that is not an analysis (an experiment's
+        results are named as such).
+    """
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"no such analysis file: {path}")
+    tree = xr.open_datatree(path, engine="netcdf4").load()
+    attrs = dict(tree.attrs)
+    if attrs.get("title") != TITLE:
+        if "cumulative_regret" in tree.to_dataset():
+            raise ValueError(f"{path} is an experiment results file (aif-cmab run), not an EFE analysis; "
+                             "open it with evaluation.open_results")
+        raise ValueError(f"{path} is not an aif-cmab EFE analysis file (no attribute title = {TITLE!r})")
+    if not tree.children:  # an older file: every variable in the root group
+        return tree.to_dataset()
+    parts = [tree[g].to_dataset() for g in GROUPS if g in tree.children]
+    if "posterior" in tree.children:
+        post = tree["posterior"].to_dataset()
+        parts.append(post.rename({v: f"ref_{v}" for v in post.data_vars}))
+        stats = tree["sample_stats"].to_dataset()
+        parts.append(stats.rename({v: k for k, v in SAMPLE_STATS.items() if v in stats}))
+    ds = xr.merge(parts, combine_attrs="drop_conflicts", compat="override", join="outer")
+    for part in parts:  # merge drops per-variable attributes that differ: keep each variable's own
+        for name in part.data_vars:
+            ds[name].attrs = part[name].attrs
+    ds.attrs = attrs
+    return ds
+
+
+def require_groups(path, groups) -> xr.DataTree:
+    """Open an analysis file as a DataTree and check it has ``groups``; a missing one is a clear error."""
+    tree = xr.open_datatree(path, engine="netcdf4")
+    missing = [g for g in groups if g not in tree.children]
+    if missing:
+        raise ValueError(f"{path} has no group {', '.join(missing)}: it was written by an older aif-cmab "
+                         "(one group) or with keep_draws = 0; run aif-cmab analyze-efe again")
+    return tree

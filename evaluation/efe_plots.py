@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
-from evaluation.efe_analysis import error_tree, summary_table  # noqa: E402
+from evaluation.efe_analysis import analysis_tree, summary_table  # noqa: E402
 
 BACKEND_COLORS = {"laplace": "tab:orange", "laplace-batch": "tab:red", "nuts": "tab:blue", "vi": "tab:green"}
 
@@ -20,10 +20,12 @@ def plot_error_distributions(ds: xr.Dataset, out) -> Path:
     """ArviZ forest plot of the relative EFE error per (approximation, back-end), over all states and arms."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
-        az.plot_forest(error_tree(ds), combined=True)
+        # the file's efe_error group as it is: every (state, arm) is one sample of a pair's error
+        az.plot_forest(analysis_tree(ds), group="efe_error", var_names=["relative_error"], sample_dims=["state", "arm"],
+                       combined=True, point_estimate="median", ci_kind="eti", ci_probs=(0.5, 0.94))
     fig = plt.gcf()
     fig.suptitle("relative EFE error (G - G_ref) / |G_ref| over states and arms\n"
-                 "point: median, thick: 50 %, thin: 94 % interval; G_ref: Monte Carlo over long NUTS draws")
+                 "point: median, thick: 50 %, thin: 94 % equal-tailed interval; G_ref: Monte Carlo over long NUTS draws")
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return Path(out)

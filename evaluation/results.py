@@ -19,6 +19,13 @@ Dims (DESIGN.md section 2): ``policy, run, step, arm, outcome``. Variables:
 
 ``attrs`` hold the config, seed, package versions and the instance provenance
 as JSON strings, so the file stays netCDF-safe.
+
+On disk (:func:`write_netcdf`) the Dataset is the root group, so
+``xr.open_dataset``, ``open_mfdataset`` and ``aif-cmab combine`` read it as
+before; the back-ends' diagnostics are also copied, without their
+``backend_`` prefix, into a ``sample_stats`` group (with ``diverging``, true
+where an update had a divergent transition), where ArviZ users look for them:
+``arviz.from_netcdf(path)["sample_stats"]``.
 """
 
 import json
@@ -29,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from bandits.netcdf import write_netcdf  # noqa: F401  (re-exported: evaluation.results.write_netcdf)
+from bandits import netcdf
 from evaluation.metrics import oracle_reward, pseudo_regret
 
 _PACKAGES = ("aif-cmab", "jax", "jaxlib", "numpyro", "numpy", "xarray", "arviz", "netCDF4")
@@ -104,6 +111,25 @@ def to_dataset(instance, draws, results: dict, preferences, targets, config, ext
     return ds
 
 
+def results_tree(ds: xr.Dataset) -> xr.DataTree:
+    """``ds`` as the root of a DataTree with a ``sample_stats`` group of the back-ends' diagnostics (if any)."""
+    stats = {name.removeprefix("backend_"): ds[name] for name in ds.data_vars if name.startswith("backend_")}
+    children = {}
+    if stats:
+        group = xr.Dataset(stats)
+        if "divergences" in group:
+            group["diverging"] = (group["divergences"] > 0).where(group["divergences"].notnull())
+        group.attrs["description"] = ("the back-end's diagnostics of each step's update, per (policy, run, step); "
+                                      "NaN for policies that keep no belief")
+        children["sample_stats"] = xr.DataTree(group)
+    return xr.DataTree(ds, children=children)
+
+
+def write_netcdf(ds: xr.Dataset, path) -> Path:
+    """Write a results Dataset atomically (:func:`bandits.netcdf.write_netcdf`), diagnostics also in ``sample_stats``."""
+    return netcdf.write_netcdf(results_tree(ds), path)
+
+
 def _jsonable(config) -> dict:
     return asdict(config) if is_dataclass(config) else dict(config)
 
@@ -122,6 +148,9 @@ def open_results(path) -> xr.Dataset:
     with xr.open_dataset(path, engine="netcdf4") as ds:
         ds = ds.load()
     if "cumulative_regret" not in ds or "policy" not in ds.dims:
+        if ds.attrs.get("title") == "aif-cmab EFE approximation analysis":
+            raise ValueError(f"{path} is an EFE analysis file (aif-cmab analyze-efe), not experiment results; "
+                             "open it with evaluation.efe_analysis.open_analysis")
         raise ValueError(f"{path} is not an aif-cmab results file (no cumulative_regret by policy)")
     return ds
 

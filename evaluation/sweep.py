@@ -136,10 +136,10 @@ def is_complete(path: Path, cell: dict) -> bool:
 
 def run_cell(cell: dict, out_dir: str) -> str:
     """Run one cell and write its file atomically; returns the path. Top level, so Dask can ship it."""
-    from bandits.netcdf import write_netcdf
     from bandits.policies import make_policy
     from bandits.scene.default import resolve_instance
     from evaluation.experiment import run_scenario
+    from evaluation.results import write_netcdf
     from models.compilation_cache import enable_compilation_cache
 
     enable_compilation_cache()  # a worker process compiles a shape once; later cells of it read the cache

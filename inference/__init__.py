@@ -26,6 +26,8 @@ _EXPORTS = {
     "SampleBelief": "inference.belief",
     "is_draws": "inference.belief",
     "moment_belief": "inference.belief",
+    "belief_draws": "inference.posterior_tree",
+    "beliefs_to_datatree": "inference.posterior_tree",
     "prior_belief": "inference.belief",
     "History": "inference.history",
     "empty_history": "inference.history",

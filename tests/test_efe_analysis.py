@@ -6,9 +6,18 @@ import pytest
 import xarray as xr
 
 from bandits import ActiveInference, synthetic_instance
-from evaluation.efe_analysis import AnalysisConfig, analyze_efe, collect_states, error_tree, fit_beliefs, summary_markdown
+from evaluation.efe_analysis import (
+    AnalysisConfig,
+    analyze_efe,
+    collect_states,
+    fit_beliefs,
+    open_analysis,
+    require_groups,
+    summary_markdown,
+    write_analysis,
+)
 from evaluation.efe_plots import plot_all
-from evaluation.results import write_netcdf
+from evaluation.results import open_results, write_netcdf
 from evaluation.scenarios import get_scenario
 from inference import get_backend, prior_belief
 
@@ -93,16 +102,58 @@ def test_batch_refit_equals_the_sequential_batch_laplace(small):
 
 
 def test_netcdf_arviz_figures_and_summary(analysis, tmp_path):
-    path = write_netcdf(analysis, tmp_path / "efe.nc")
-    with xr.open_dataset(path, engine="netcdf4") as back:
-        np.testing.assert_allclose(back["G"].values, analysis["G"].values)
-    tree = error_tree(analysis)
-    assert tree["posterior"]["mc"].dims == ("chain", "draw", "backend")
-    assert tree["posterior"].sizes["draw"] == analysis.sizes["state"] * analysis.sizes["arm"]
+    path = write_analysis(analysis, tmp_path / "efe.nc")
+    back = open_analysis(path)
+    for name in ("G", "q", "relative_error", "action_kl", "history_context", "ref_theta", "ref_accept_prob"):
+        np.testing.assert_allclose(back[name].values, analysis[name].values)
     for fig in plot_all(analysis, tmp_path):
         assert fig.stat().st_size > 10_000
     text = summary_markdown(analysis)
     assert "| nuts | mc |" in text and "r_hat" in text
+
+
+def test_the_analysis_file_is_an_arviz_posterior(analysis, tmp_path):
+    """arviz.from_netcdf gives the groups; az.summary, plot_forest and plot_rank work on the file as it is."""
+    import arviz as az
+    import matplotlib
+
+    matplotlib.use("Agg")
+    path = write_analysis(analysis, tmp_path / "efe_analysis.nc")
+    tree = az.from_netcdf(path)
+    assert {"posterior", "sample_stats", "efe", "efe_error", "metrics", "states"} <= set(tree.children)
+    theta = tree["posterior"]["theta"]
+    assert theta.dims == ("chain", "draw", "state", "arm", "coef", "outcome")
+    assert theta.sizes["chain"] == CONFIG.reference_chains and theta.sizes["draw"] == CONFIG.keep_draws
+    assert list(tree["posterior"]["coef"].values)[-1] == "bias"
+    assert {"diverging", "acceptance_rate", "tree_depth", "step_size"} <= set(tree["sample_stats"].data_vars)
+    assert tree["sample_stats"]["acceptance_rate"].dims == ("chain", "draw", "state", "arm")
+    summary = az.summary(tree)
+    assert len(summary) == theta[0, 0].size and np.all(np.isfinite(summary["r_hat"].astype(float)))
+    # the thinned draws' r_hat agrees with the one computed from all draws (both near 1)
+    assert float(summary["r_hat"].astype(float).max()) < 1.1 and float(analysis["reference_rhat"].max()) < 1.1
+    arm = str(tree["posterior"]["arm"].values[0])
+    az.plot_forest(tree, var_names=["theta"], coords={"state": [0], "arm": [arm], "outcome": ["pyrophyllite"]})
+    az.plot_rank(tree, var_names=["theta"], coords={"state": [0], "arm": [arm], "coef": ["bias"], "outcome": ["pyrophyllite"]})
+    assert tree["efe"]["G"].dims == ("state", "arm", "backend", "approximation")
+    assert "relative_error" in tree["efe_error"] and "action_kl" in tree["metrics"] and "history_mask" in tree["states"]
+
+
+def test_analysis_files_old_new_and_foreign(analysis, small, tmp_path):
+    """An older one-group file still opens; a results file is named as such, and an analysis file to open_results too."""
+    old = write_netcdf(analysis.drop_vars([v for v in analysis.data_vars if v.startswith("ref_")]), tmp_path / "old.nc")
+    np.testing.assert_allclose(open_analysis(old)["G"].values, analysis["G"].values)
+    with pytest.raises(ValueError, match="has no group posterior"):
+        require_groups(old, ["posterior"])
+    from evaluation.experiment import run_scenario
+
+    results = write_netcdf(run_scenario("stationary", policies="ts", n_runs=1, n_steps=2, instance=small, progress=False),
+                           tmp_path / "results.nc")
+    with pytest.raises(ValueError, match="experiment results file"):
+        open_analysis(results)
+    with pytest.raises(ValueError, match="is an EFE analysis file"):
+        open_results(write_analysis(analysis, tmp_path / "efe.nc"))
+    with pytest.raises(ValueError, match="no such analysis file"):
+        open_analysis(tmp_path / "missing.nc")
 
 
 def test_bad_analysis_config():
@@ -112,6 +163,9 @@ def test_bad_analysis_config():
         AnalysisConfig(approximations=("exact",))
     with pytest.raises(ValueError, match="2 chains"):
         AnalysisConfig(reference_chains=1)
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ValueError, match="keep_draws must be an integer"):
+            AnalysisConfig(keep_draws=bad)
 
 
 def test_analysis_of_the_dirichlet_arm_has_an_exact_reference(small):
