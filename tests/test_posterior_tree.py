@@ -47,6 +47,16 @@ def test_gaussian_belief_draws_have_its_moments_and_named_dims():
     np.testing.assert_array_equal(again["posterior"]["theta"].values, theta.values)  # the seed fixes the draws
 
 
+def test_a_belief_tree_written_to_netcdf_opens_in_arviz(tmp_path):
+    """The tree goes to a netCDF file and back: az.summary and az.plot_forest on the file as it is."""
+    tree = beliefs_to_datatree(_gaussian(), n_draws=200, n_chains=2, label_names=LABELS, arm_names=["n", "s"])
+    tree.to_netcdf(tmp_path / "beliefs.nc", engine="netcdf4")
+    back = az.from_netcdf(tmp_path / "beliefs.nc")
+    np.testing.assert_array_equal(back["posterior"]["theta"].values, tree["posterior"]["theta"].values)
+    assert len(az.summary(back)) == 18
+    az.plot_forest(back, var_names=["theta"], coords={"arm": ["s"]}, combined=True)
+
+
 def test_draws_belief_keeps_its_own_draws_and_two_backends_compare_in_one_forest():
     rng = np.random.default_rng(0)
     draws = rng.normal(size=(2, 50, 9))
