@@ -244,19 +244,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _run(args) -> int:
+    from inference.backend import check_backend  # imports no JAX: the cheapest checks come first
+
+    if args.runs is not None and args.runs <= 0:
+        raise ValueError(f"--runs must be positive, got {args.runs}")
+    if args.steps is not None and args.steps <= 0:
+        raise ValueError(f"--steps must be positive, got {args.steps}")
+    if args.backend is not None:
+        check_backend(args.backend)
     from bandits.environment import MODES
     from evaluation.experiment import run_scenario
     from evaluation.results import final_regret_table, write_netcdf
 
     if args.mode is not None and args.mode not in MODES:
         raise ValueError(f"unknown mode {args.mode!r}; choose one of {', '.join(MODES)}")
-    if args.runs is not None and args.runs <= 0:
-        raise ValueError(f"--runs must be positive, got {args.runs}")
-    if args.steps is not None and args.steps <= 0:
-        raise ValueError(f"--steps must be positive, got {args.steps}")
     from bandits.policies import parse_policies
     from evaluation.scenarios import get_scenario
-    from inference.backend import check_backend
     from inference.outcome_integrals import get_integrals
 
     # Check every name before the (possibly slow) instance is built.
@@ -551,7 +554,7 @@ def main(argv=None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    from models.compilation_cache import enable_compilation_cache
+    from inference.compilation_cache import enable_compilation_cache
 
     enable_compilation_cache()
     try:

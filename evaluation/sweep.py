@@ -140,7 +140,7 @@ def run_cell(cell: dict, out_dir: str) -> str:
     from bandits.scene.default import resolve_instance
     from evaluation.experiment import run_scenario
     from evaluation.results import write_netcdf
-    from models.compilation_cache import enable_compilation_cache
+    from inference.compilation_cache import enable_compilation_cache
 
     enable_compilation_cache()  # a worker process compiles a shape once; later cells of it read the cache
 

@@ -4,9 +4,9 @@ import os
 
 os.environ.setdefault("JAX_ENABLE_X64", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
-# Compilations persist across test runs in the user cache folder (models.compilation_cache);
+# Compilations persist across test runs in the user cache folder (inference.compilation_cache);
 # the default instance is built once per test session into a private cache (not ~/.cache).
-from models.compilation_cache import cache_folder, enable_compilation_cache  # noqa: E402
+from inference.compilation_cache import cache_folder, enable_compilation_cache  # noqa: E402
 
 os.environ.setdefault("AIF_CMAB_JAX_CACHE", str(cache_folder() or "off"))
 os.environ.setdefault("AIF_CMAB_CACHE", __import__("tempfile").mkdtemp(prefix="aif-cmab-cache-"))

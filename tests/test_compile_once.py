@@ -25,7 +25,7 @@ def _run(script: str, env: dict | None = None) -> str:
 
 CACHE_SCRIPT = """
 import warnings, jax, jax.numpy as jnp
-from models.compilation_cache import enable_compilation_cache
+from inference.compilation_cache import enable_compilation_cache
 with warnings.catch_warnings(record=True) as w:
     warnings.simplefilter("always")
     path = enable_compilation_cache({folder!r}, min_compile_seconds=0)
@@ -46,10 +46,10 @@ def test_compilation_cache_writes_entries_and_skips_an_unusable_folder(tmp_path)
     blocker.write_text("not a folder")
     second = _run(CACHE_SCRIPT.format(folder=str(blocker)), env)
     assert "PATH None" in second and "not usable" in second and "VALUE" in second
-    off = _run("from models.compilation_cache import cache_folder; print(cache_folder())",
+    off = _run("from inference.compilation_cache import cache_folder; print(cache_folder())",
                dict(env, AIF_CMAB_JAX_CACHE="off"))
     assert off.strip() == "None"
-    moved = _run("from models.compilation_cache import cache_folder; print(cache_folder())",
+    moved = _run("from inference.compilation_cache import cache_folder; print(cache_folder())",
                  dict(env, AIF_CMAB_JAX_CACHE=str(tmp_path / "elsewhere")))
     assert moved.strip() == str(tmp_path / "elsewhere")
 
@@ -80,7 +80,7 @@ def test_policies_are_pytrees_of_their_numeric_hyperparameters():
 
 SWEEP_SCRIPT = """
 import json, os
-from models.compilation_cache import enable_compilation_cache
+from inference.compilation_cache import enable_compilation_cache
 enable_compilation_cache(os.environ["CACHE"], min_compile_seconds=0)
 from bandits import make_policy, synthetic_instance
 from evaluation import ExperimentConfig, run_experiment
@@ -121,6 +121,10 @@ def test_the_cli_parses_and_lists_scenarios_without_importing_jax():
     bad = subprocess.run([sys.executable, "-m", "evaluation.cli", "run", "--runs", "many"], capture_output=True,
                          text=True, timeout=60)
     assert bad.returncode == 2 and "invalid int value" in bad.stderr
+    for argv in (["run", "--runs", "0"], ["run", "--backend", "hmc"]):
+        out = _run("import sys\nfrom evaluation.cli import main\n"
+                   f"code = main({argv!r})\nprint(code, 'jax' in sys.modules)\n")
+        assert out.strip().endswith("2 False"), (argv, out)
 
 
 def test_scenario_default_policies_are_the_registered_ones():

@@ -14,6 +14,7 @@ skipped with a warning, never an error; JAX itself skips an unreadable entry
 """
 
 import os
+import sys
 import warnings
 from pathlib import Path
 
@@ -43,10 +44,10 @@ def enable_compilation_cache(folder: str | os.PathLike | None = None, *,
 
     Returns the folder in use, or ``None`` when the cache is off or the folder
     cannot be used (then a ``UserWarning`` says why and compilation simply
-    happens in memory, as without a cache).
+    happens in memory, as without a cache). When JAX is not imported yet the
+    settings go to its environment variables (``JAX_COMPILATION_CACHE_DIR``,
+    ...), which it reads at import, so calling this costs no JAX import.
     """
-    import jax
-
     path = Path(folder).expanduser() if folder is not None else cache_folder()
     if path is None:
         return None
@@ -59,7 +60,14 @@ def enable_compilation_cache(folder: str | os.PathLike | None = None, *,
         warnings.warn(f"JAX compilation cache at {path} is not usable ({err.strerror or err}); compiling without it",
                       stacklevel=2)
         return None
-    jax.config.update("jax_compilation_cache_dir", str(path))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", float(min_compile_seconds))
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    settings = {"jax_compilation_cache_dir": str(path),
+                "jax_persistent_cache_min_compile_time_secs": float(min_compile_seconds),
+                "jax_persistent_cache_min_entry_size_bytes": 0}
+    if "jax" in sys.modules:
+        import jax
+
+        for name, value in settings.items():
+            jax.config.update(name, value)
+    else:
+        os.environ.update({name.upper(): str(value) for name, value in settings.items()})
     return path
