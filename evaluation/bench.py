@@ -186,12 +186,14 @@ def bench_naive(path, n_decisions: int = 2) -> dict:
     return {"naive_decision_s": float(np.median(times)), "n_decisions": n_decisions}
 
 
-def bench_backends(backends, *, n_runs: int = 100, n_steps: int = 150, progress: bool = False) -> dict:
-    """(f) wall seconds (compilation included) of one AIF experiment per back-end, dynamic scenario."""
-    from bandits.scene import default_instance
+def bench_backends(backends, *, n_runs: int = 100, n_steps: int = 150, progress: bool = False, instance=None) -> dict:
+    """(f) wall seconds (compilation included) of one AIF experiment per back-end, dynamic scenario (default instance)."""
     from evaluation.experiment import run_scenario
 
-    instance = default_instance(progress=progress)
+    if instance is None:
+        from bandits.scene import default_instance
+
+        instance = default_instance(progress=progress)
     out = {}
     for name in backends:
         t0 = time.perf_counter()
@@ -245,7 +247,8 @@ def run_bench(*, quick: bool = False, naive_path=None, progress: bool = False, b
     result["update_growth"] = bench_update_growth(lengths=(8, 16) if quick else (16, 32, 64, 128), n_runs=4 if quick else 100,
                                                   repeats=1 if quick else 3)
     if backends:
-        result["backends"] = bench_backends(backends, *((3, 8) if quick else (100, 150)), progress=progress)
+        runs, steps = (3, 8) if quick else (100, 150)
+        result["backends"] = bench_backends(backends, n_runs=runs, n_steps=steps, progress=progress)
     return result
 
 

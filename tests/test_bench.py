@@ -5,7 +5,15 @@ import pytest
 from naive_reference import naive_decision, naive_efe, naive_update
 
 from bandits import expected_free_energy, synthetic_instance
-from evaluation.bench import _agent_state, _preference, bench_scaling, bench_update_growth, format_table, verdict
+from evaluation.bench import (
+    _agent_state,
+    _preference,
+    bench_backends,
+    bench_scaling,
+    bench_update_growth,
+    format_table,
+    verdict,
+)
 from inference import laplace_update
 
 
@@ -64,3 +72,7 @@ def test_verdict_and_update_growth_on_tiny_sizes():
     assert verdict(1200.0, 1000.0, larger_is_better=True) == "met"
     growth = bench_update_growth(lengths=(4, 8), n_runs=2, repeats=1)
     assert set(growth["update_s"]) == {"4", "8"} and all(v > 0 for v in growth["update_s"].values())
+    small = synthetic_instance(5, n_arms=3, n_features=2, n_pixels=40)
+    timed = bench_backends(["laplace", "laplace-batch"], n_runs=2, n_steps=3, instance=small)
+    assert set(timed) == {"laplace", "laplace-batch"}
+    assert all(t["wall_s"] > 0 and t["compile_s"] > 0 and (t["runs"], t["steps"]) == (2, 3) for t in timed.values())
