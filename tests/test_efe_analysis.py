@@ -3,7 +3,6 @@
 import jax
 import numpy as np
 import pytest
-import xarray as xr
 
 from bandits import ActiveInference, synthetic_instance
 from evaluation.efe_analysis import (

@@ -9,7 +9,7 @@ import pytest
 from bandits import Agent, synthetic_instance
 from evaluation import run_scenario
 from evaluation.results import open_results, write_netcdf
-from inference import beliefs_to_datatree, get_backend, prior_belief
+from inference import beliefs_to_datatree, prior_belief
 from inference.belief import GaussianBelief, SampleBelief
 
 matplotlib.use("Agg")
