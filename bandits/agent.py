@@ -21,6 +21,7 @@ from bandits.policies.base import DecisionView
 from bandits.preferences import target_preference, validate_preference
 from inference.arms import arm_beliefs
 from inference.backend import default_backend
+from inference.history import DEFAULT_BUCKET, bucket_capacity, history_length, resize_histories
 from inference.validation import check_context, check_outcome
 from models import code_outcome, code_preference, get_model
 
@@ -56,7 +57,11 @@ class Agent:
         The Gaussian prior ``N(prior_mean 1, prior_var I)``, for models that have one.
     capacity : int
         Most observations one arm (all arms, for a pooled model) may get with a
-        batch back-end (its history buffer).
+        batch back-end. Its history buffer starts at ``bucket`` rows and
+        doubles when an arm needs more (at most ``capacity``): an update costs
+        what the rows held cost, with one compilation per buffer length.
+    bucket : int
+        The smallest history buffer of a batch back-end (``capacity`` for one fixed buffer).
     backend_options : dict, optional
         Options of the back-end (see :func:`inference.get_backend`).
     model : str or ArmModel
@@ -90,6 +95,7 @@ class Agent:
         backend_options: dict | None = None,
         model="softmax_arm",
         model_options: dict | None = None,
+        bucket: int = DEFAULT_BUCKET,
     ):
         self.label_names = tuple(label_names)
         self.n_arms, self.n_features = int(n_arms), int(n_features)
@@ -104,6 +110,9 @@ class Agent:
                 warnings.warn(f"model {self.model.name!r} has no online update; using back-end {backend!r}", stacklevel=2)
         self.backend_name = backend
         self.capacity = int(capacity)
+        if isinstance(bucket, bool) or not isinstance(bucket, (int, np.integer)) or bucket < 1:
+            raise ValueError(f"bucket must be a positive integer, got {bucket!r}")
+        self.bucket = int(bucket)
         self.backend_options = dict(backend_options or {})
         self.model_options = dict(model_options or {})
         self.prior_mean, self.prior_var = float(prior_mean), float(prior_var)
@@ -120,6 +129,8 @@ class Agent:
             **self.backend_options,
         )
         self.state = self._arms.init()
+        if self._arms.capacity is not None:
+            self.state = resize_histories(self.state, bucket_capacity(1, smallest=self.bucket, largest=self.capacity))
         self.counts = np.zeros(n_arms, dtype=np.int64)
         self.reward_sums = np.zeros(n_arms)
         self.last_info = None
@@ -197,6 +208,11 @@ class Agent:
                 f"{self.backend_name!r}; build the agent with a larger capacity="
             )
         key = jax.random.PRNGKey(0) if key is None else key
+        if self._arms.capacity is not None:  # grow the buffer when this arm's next row does not fit
+            held = int(self.counts.sum() if self._arms.pooled else self.counts[arm]) + 1
+            size = bucket_capacity(held, smallest=self.bucket, largest=self.capacity)
+            if size > history_length(self.state):
+                self.state = resize_histories(self.state, size)
         coded = code_outcome(self.model, jnp.asarray(outcome), self.target)
         self.state = self._update(key, self.state, jnp.asarray(int(arm)), context, coded)
         self.counts[arm] += 1
@@ -219,6 +235,7 @@ class Agent:
             "model": self.model.name,
             "model_options": self.model_options,
             "capacity": self.capacity,
+            "bucket": self.bucket,
             "prior_mean": self.prior_mean,
             "prior_var": self.prior_var,
             "n_features": self.n_features,
@@ -284,6 +301,7 @@ class Agent:
             prior_mean=config["prior_mean"],
             prior_var=config["prior_var"],
             capacity=config.get("capacity", 256),
+            bucket=config.get("bucket", DEFAULT_BUCKET),
             backend_options=config.get("backend_options"),
             model=config.get("model", "softmax_arm"),
             model_options=config.get("model_options"),

@@ -34,7 +34,7 @@ from bandits.instance import BanditInstance
 from bandits.policies.base import DecisionView, PolicyInfo
 from inference.arms import ArmBeliefs, arm_beliefs
 from inference.backend import BATCH_BACKENDS, check_backend
-from inference.history import bucket_capacity, history_length, resize_histories
+from inference.history import DEFAULT_BUCKET, bucket_capacity, history_length, resize_histories
 from models import code_outcome, code_preference, get_model
 
 
@@ -42,7 +42,7 @@ from models import code_outcome, code_preference, get_model
 #: ``capacity``, the most rows one arm (a pooled model: all arms) may hold, ``n_steps`` by default;
 #: ``bucket``, the smallest buffer length, doubled as histories grow (set it to the capacity
 #: for one fixed buffer).
-HISTORY_OPTIONS = {"capacity": None, "bucket": 16}
+HISTORY_OPTIONS = {"capacity": None, "bucket": DEFAULT_BUCKET}
 
 
 class RunCarry(NamedTuple):

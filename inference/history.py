@@ -76,6 +76,10 @@ def append(history: History, context: Array, outcome: Array, arm: Array | None =
     return jax.tree.map(lambda old, upd: jnp.where(full, old, upd), history, new)
 
 
+#: The smallest history buffer of a batch back-end; buffers double from it as histories grow.
+DEFAULT_BUCKET = 16
+
+
 def bucket_capacity(needed: int, *, smallest: int, largest: int) -> int:
     """The bucket for ``needed`` rows: ``smallest * 2^j`` (the least that holds them), at most ``largest``.
 

@@ -124,3 +124,31 @@ def test_batch_newton_never_crawls_near_the_minimum():
         assert float(grad_norm) < 1e-9
         iterations.append(int(n_iter))
     assert max(iterations) <= 8, iterations
+
+
+def test_agent_grows_its_buffer_and_keeps_the_fixed_buffer_beliefs(tmp_path):
+    """An Agent with laplace-batch and buckets of 4 rows against one with a fixed 32-row buffer: same beliefs, saved and loaded."""
+    from bandits import Agent
+
+    instance = synthetic_instance(5, n_arms=3, n_features=2, n_pixels=40)
+    labels = list(instance.label_names)
+    grown = Agent(3, 2, labels, policy="ts", backend="laplace-batch", capacity=32, bucket=4)
+    fixed = Agent(3, 2, labels, policy="ts", backend="laplace-batch", capacity=32, bucket=32)
+    assert history_length(grown.state) == 4 and history_length(fixed.state) == 32
+    for i in range(11):
+        arm = i % 2  # arm 0 gets 6 rows, arm 1 gets 5
+        for agent in (grown, fixed):
+            agent.observe(arm, instance.contexts[arm, i], int(instance.labels[arm, i]))
+    assert history_length(grown.state) == 8
+    np.testing.assert_allclose(grown.belief.mean, fixed.belief.mean, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(grown.belief.cov, fixed.belief.cov, rtol=0, atol=1e-10)
+    grown.save(tmp_path / "grown.nc")
+    back = Agent.load(tmp_path / "grown.nc")
+    assert back.bucket == 4 and history_length(back.state) == 8
+    for agent in (back, fixed):
+        for j in range(3):
+            agent.observe(0, instance.contexts[0, 20 + j], int(instance.labels[0, 20 + j]))
+    assert history_length(back.state) == 16
+    np.testing.assert_allclose(back.belief.mean, fixed.belief.mean, rtol=0, atol=1e-10)
+    with pytest.raises(ValueError, match="bucket must be a positive integer"):
+        Agent(3, 2, labels, policy="ts", backend="laplace-batch", bucket=0)
