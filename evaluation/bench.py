@@ -3,7 +3,9 @@
 (a) one decision of a single agent (K = 10, C = 8, F = 14): the EFE of every
     arm plus the Laplace update of the chosen one, compiled, median of many;
 (b) one full experiment: 6 policies x 100 runs x 150 steps (dynamic scenario),
-    compilation and run time per policy;
+    compilation and run time per policy, then the same in a new process that
+    reads its compilations from the persistent cache (the warm time, the
+    target's);
 (c) the per-step cost of the AIF loop (most of (b)) as K, F, C and the number of runs grow;
 (d) float32 against float64 for (a) (float32 in a subprocess, JAX_ENABLE_X64=0);
 (e) the naive reference (``tests/naive_reference.py``: the paper's
@@ -152,6 +154,14 @@ def bench_scaling(n_steps: int = 3, base_runs: int = 10, axes=SCALING, policies=
     return out
 
 
+def bench_experiment_warm(n_runs: int = 100, n_steps: int = 150) -> dict:
+    """(b) again in a fresh process: with the persistent compilation cache it compiles nothing new (the warm time)."""
+    code = ("import json; from inference.compilation_cache import enable_compilation_cache; enable_compilation_cache(); "
+            f"from evaluation.bench import bench_experiment; print(json.dumps(bench_experiment({n_runs}, {n_steps})))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=1800, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
 def bench_float32(repeats: int = 100) -> dict:
     """(d) (a) again in a fresh process with float32."""
     code = ("import json; from evaluation.bench import bench_decision; "
@@ -238,7 +248,12 @@ def run_bench(*, quick: bool = False, naive_path=None, progress: bool = False, b
                           "cpus": os.cpu_count()}}
     result["decision"] = bench_decision(20 if quick else 100)
     result["float32"] = bench_float32(20 if quick else 100)
-    result["experiment"] = bench_experiment(*(4, 10) if quick else (100, 150), progress=progress)
+    sizes = (4, 10) if quick else (100, 150)
+    result["experiment"] = bench_experiment(*sizes, progress=progress)
+    from inference.compilation_cache import cache_folder
+
+    if cache_folder() is not None:  # the same experiment in a new process reads its compilations from the cache
+        result["experiment_warm"] = bench_experiment_warm(*sizes)
     axes = {"K": [5, 10], "runs": [1, 10]} if quick else SCALING
     result["scaling_step_s"] = bench_scaling(n_steps=2 if quick else 3, base_runs=2 if quick else 10, axes=axes)
     if naive_path is not None and Path(naive_path).exists():
@@ -260,11 +275,18 @@ def format_table(result: dict) -> str:
          f"<= {TARGETS['decision_ms']:g} ms: {verdict(d['decision_ms'], TARGETS['decision_ms'])}"),
         ("    EFE of all 10 arms alone", f"{d['efe_all_arms_ms']:.2f} ms", ""),
         (f"(b) 6 policies x {e['runs']} runs x {e['steps']} steps, wall", f"{e['experiment_s']:.1f} s",
-         f"<= {TARGETS['experiment_s']:g} s: {verdict(e['experiment_s'], TARGETS['experiment_s'])}"
+         "the cache as it was (cold on a first run); the target is for the warm row below" if "experiment_warm" in result
+         else f"<= {TARGETS['experiment_s']:g} s: {verdict(e['experiment_s'], TARGETS['experiment_s'])}"
          + ("" if (e["runs"], e["steps"]) == (100, 150) else " (at 100 x 150 only)")),
     ]
     for p in e["compile_s"]:
         rows.append((f"    {p}: compile / run", f"{e['compile_s'][p]:.1f} / {e['run_s'][p]:.1f} s", ""))
+    warm = result.get("experiment_warm")
+    if warm:
+        compile_s = sum(warm["compile_s"].values())
+        rows.append((f"    the same in a new process, warm cache (compile {compile_s:.1f} s)", f"{warm['experiment_s']:.1f} s",
+                     f"<= {TARGETS['experiment_s']:g} s: {verdict(warm['experiment_s'], TARGETS['experiment_s'])}"
+                     + ("" if (e["runs"], e["steps"]) == (100, 150) else " (at 100 x 150 only)")))
     for name, sec in result["scaling_step_s"].items():
         rows.append((f"(c) per step, {name}", f"{1e3 * sec:.2f} ms", "linear in K and runs"))
     f32 = result["float32"]

@@ -63,7 +63,9 @@ def test_scaling_and_table_run_on_tiny_sizes():
     fake["backends"] = {"vi": {"wall_s": 100.0, "compile_s": 9.0, "runs": 100, "steps": 150},
                         "nuts": {"wall_s": 400.0, "compile_s": 30.0, "runs": 100, "steps": 150}}
     fake["update_growth"] = {"backend": "laplace-batch", "runs": 100, "update_s": {"16": 0.01, "128": 0.2}}
+    fake["experiment_warm"] = {"experiment_s": 18.0, "compile_s": {"aif": 0.5, "ts": 0.2}}
     table = format_table(fake)
+    assert "warm cache (compile 0.7 s)" in table and "<= 20 s: met" in table
     assert "<= 120 s: met" in table and "<= 300 s: missed" in table and "buffer 128" in table and "200.0 ms" in table
 
 
