@@ -277,7 +277,7 @@ def format_table(result: dict) -> str:
         (f"(b) 6 policies x {e['runs']} runs x {e['steps']} steps, wall", f"{e['experiment_s']:.1f} s",
          "the cache as it was (cold on a first run); the target is for the warm row below" if "experiment_warm" in result
          else f"<= {TARGETS['experiment_s']:g} s: {verdict(e['experiment_s'], TARGETS['experiment_s'])}"
-         + ("" if (e["runs"], e["steps"]) == (100, 150) else " (at 100 x 150 only)")),
+        if (e["runs"], e["steps"]) == (100, 150) else f"<= {TARGETS['experiment_s']:g} s at 100 x 150 only"),
     ]
     for p in e["compile_s"]:
         rows.append((f"    {p}: compile / run", f"{e['compile_s'][p]:.1f} / {e['run_s'][p]:.1f} s", ""))
@@ -286,7 +286,7 @@ def format_table(result: dict) -> str:
         compile_s = sum(warm["compile_s"].values())
         rows.append((f"    the same in a new process, warm cache (compile {compile_s:.1f} s)", f"{warm['experiment_s']:.1f} s",
                      f"<= {TARGETS['experiment_s']:g} s: {verdict(warm['experiment_s'], TARGETS['experiment_s'])}"
-                     + ("" if (e["runs"], e["steps"]) == (100, 150) else " (at 100 x 150 only)")))
+                     if (e["runs"], e["steps"]) == (100, 150) else f"<= {TARGETS['experiment_s']:g} s at 100 x 150 only"))
     for name, sec in result["scaling_step_s"].items():
         rows.append((f"(c) per step, {name}", f"{1e3 * sec:.2f} ms", "linear in K and runs"))
     f32 = result["float32"]
@@ -300,7 +300,7 @@ def format_table(result: dict) -> str:
         target = BACKEND_TARGETS.get(name)
         note = "" if target is None else f"<= {target:g} s: {verdict(b['wall_s'], target)}"
         if target is not None and (b["runs"], b["steps"]) != (100, 150):
-            note += " (at 100 x 150 only)"
+            note = f"<= {target:g} s at 100 x 150 only"
         rows.append((f"(f) AIF, {name}, {b['runs']} x {b['steps']} (compile {b['compile_s']:.0f} s)", f"{b['wall_s']:.1f} s", note))
     growth = result.get("update_growth")
     if growth:
