@@ -21,8 +21,8 @@ from bandits.policies.base import DecisionView
 from bandits.preferences import target_preference, validate_preference
 from inference.arms import arm_beliefs
 from inference.backend import default_backend
-from inference.history import DEFAULT_BUCKET, bucket_capacity, history_length, resize_histories
-from inference.validation import check_context, check_outcome
+from inference.history import DEFAULT_BUCKET, fit_histories
+from inference.validation import check_context, check_count, check_outcome
 from models import code_outcome, code_preference, get_model
 
 
@@ -110,9 +110,7 @@ class Agent:
                 warnings.warn(f"model {self.model.name!r} has no online update; using back-end {backend!r}", stacklevel=2)
         self.backend_name = backend
         self.capacity = int(capacity)
-        if isinstance(bucket, bool) or not isinstance(bucket, (int, np.integer)) or bucket < 1:
-            raise ValueError(f"bucket must be a positive integer, got {bucket!r}")
-        self.bucket = int(bucket)
+        self.bucket = check_count(bucket, "bucket")
         self.backend_options = dict(backend_options or {})
         self.model_options = dict(model_options or {})
         self.prior_mean, self.prior_var = float(prior_mean), float(prior_var)
@@ -128,16 +126,23 @@ class Agent:
             model_options=self.model_options,
             **self.backend_options,
         )
-        self.state = self._arms.init()
-        if self._arms.capacity is not None:
-            self.state = resize_histories(self.state, bucket_capacity(1, smallest=self.bucket, largest=self.capacity))
         self.counts = np.zeros(n_arms, dtype=np.int64)
+        self.state = self._fit_histories(self._arms.init(), 0)
         self.reward_sums = np.zeros(n_arms)
         self.last_info = None
         self.set_preference(0 if preference is None else preference)
         self._select = jax.jit(self.policy.select)
         self._update = jax.jit(self._arms.update)
         self._beliefs = jax.jit(self._arms.beliefs)
+
+    def _fit_histories(self, state, arm: int):
+        """``state`` with a batch back-end's buffers at the bucket that holds every arm's rows plus one at ``arm``."""
+        if self._arms.capacity is None:
+            return state
+        counts = self.counts.copy()
+        counts[arm] += 1
+        needed = int(counts.sum() if self._arms.pooled else counts.max())
+        return fit_histories(state, needed, smallest=self.bucket, largest=self.capacity)
 
     @property
     def n_outcomes(self) -> int:
@@ -208,11 +213,7 @@ class Agent:
                 f"{self.backend_name!r}; build the agent with a larger capacity="
             )
         key = jax.random.PRNGKey(0) if key is None else key
-        if self._arms.capacity is not None:  # grow the buffer when this arm's next row does not fit
-            held = int(self.counts.sum() if self._arms.pooled else self.counts[arm]) + 1
-            size = bucket_capacity(held, smallest=self.bucket, largest=self.capacity)
-            if size > history_length(self.state):
-                self.state = resize_histories(self.state, size)
+        self.state = self._fit_histories(self.state, arm)  # room for this observation
         coded = code_outcome(self.model, jnp.asarray(outcome), self.target)
         self.state = self._update(key, self.state, jnp.asarray(int(arm)), context, coded)
         self.counts[arm] += 1

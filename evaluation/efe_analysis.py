@@ -59,6 +59,7 @@ from inference.model_density import flat_model
 from inference.nuts import run_nuts
 from inference.outcome_integrals import get_integrals, moments_from_draws
 from inference.predictive import draws_logits
+from inference.validation import check_count
 from models import code_outcome, code_preference, get_model
 
 #: Draws of a Gaussian belief of a model other than the softmax arm (as :func:`inference.arms.arm_beliefs`).
@@ -130,8 +131,7 @@ class AnalysisConfig:
     keep_draws: int = KEEP_DRAWS
 
     def __post_init__(self):
-        if isinstance(self.keep_draws, bool) or not isinstance(self.keep_draws, int) or self.keep_draws < 0:
-            raise ValueError(f"keep_draws must be an integer >= 0 (0 drops the reference draws), got {self.keep_draws!r}")
+        check_count(self.keep_draws, "keep_draws", minimum=0)
         for name in self.backends:
             check_backend(name)
         model = get_model(self.model)

@@ -34,7 +34,8 @@ from bandits.instance import BanditInstance
 from bandits.policies.base import DecisionView, PolicyInfo
 from inference.arms import ArmBeliefs, arm_beliefs
 from inference.backend import BATCH_BACKENDS, check_backend
-from inference.history import DEFAULT_BUCKET, bucket_capacity, history_length, resize_histories
+from inference.history import DEFAULT_BUCKET, fit_histories, history_length
+from inference.validation import check_count
 from models import code_outcome, code_preference, get_model
 
 
@@ -105,13 +106,11 @@ class ExperimentConfig:
                                  f"the batch back-ends {', '.join(BATCH_BACKENDS)}")
             return None, None
         values = {**HISTORY_OPTIONS, "capacity": int(self.n_steps), **given}
-        for key, value in values.items():
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"back-end option {key} must be a positive integer, got {value!r}")
-        if values["capacity"] < int(self.n_steps):
-            raise ValueError(f"history capacity {values['capacity']} is below the {self.n_steps} steps asked "
+        capacity, bucket = (check_count(values[k], f"back-end option {k}") for k in ("capacity", "bucket"))
+        if capacity < int(self.n_steps):
+            raise ValueError(f"history capacity {capacity} is below the {self.n_steps} steps asked "
                              "(an arm may be chosen at every step)")
-        return int(values["capacity"]), int(values["bucket"])
+        return capacity, bucket
 
     def make_arm_beliefs(self, n_arms: int, n_features: int, n_labels: int, dtype=None) -> ArmBeliefs:
         """All arms' beliefs under this experiment's model and back-end (room for ``capacity`` observations)."""
@@ -236,9 +235,8 @@ def simulate_policy(
         if bucket is not None and arms.capacity is not None:
             counts = np.asarray(carry.counts)
             held = int(counts.sum(axis=-1).max() if arms.pooled else counts.max())
-            size = bucket_capacity(min(held + length, arms.capacity), smallest=bucket, largest=arms.capacity)
-            if size != history_length(carry.state):
-                carry = carry._replace(state=resize_histories(carry.state, size))
+            state = fit_histories(carry.state, min(held + length, arms.capacity), smallest=bucket, largest=arms.capacity)
+            carry = carry._replace(state=state)
         args = (
             hyper,
             run_keys,

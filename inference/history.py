@@ -6,8 +6,7 @@ NumPyro program gives masked rows exactly zero log-likelihood
 (``numpyro.handlers.mask``), so the rows in use alone decide the posterior.
 
 An update costs in proportion to the buffer's length, not to the rows in use.
-The runner therefore grows the buffer in buckets (:func:`bucket_capacity`,
-:func:`resize_histories`): a few lengths, doubling, each compiled once, so an
+The runner and the Agent therefore grow the buffer in buckets (:func:`fit_histories`): a few lengths, doubling, each compiled once, so an
 update costs about what the arm's data costs.
 """
 
@@ -129,6 +128,16 @@ def resize_histories(state, capacity: int):
         return History(fit(leaf.contexts, -2), fit(leaf.outcomes, -1), fit(leaf.mask, -1), leaf.count, arms)
 
     return jax.tree.map(resize, state, is_leaf=_is_history)
+
+
+def fit_histories(state, needed: int, *, smallest: int, largest: int):
+    """``state`` with its history buffers at :func:`bucket_capacity` of ``needed`` rows (unchanged when already so).
+
+    ``needed`` must cover the most rows any buffer in ``state`` holds, since a
+    smaller bucket cuts rows off (:func:`resize_histories`).
+    """
+    size = bucket_capacity(needed, smallest=smallest, largest=largest)
+    return state if size == history_length(state) else resize_histories(state, size)
 
 
 def _is_history(node) -> bool:

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from inference.belief import GaussianBelief, LatentBelief, is_draws
+from inference.validation import check_count
 
 
 def belief_draws(beliefs, n_draws: int = 500, seed: int = 0) -> tuple[np.ndarray, str]:
@@ -34,8 +35,7 @@ def belief_draws(beliefs, n_draws: int = 500, seed: int = 0) -> tuple[np.ndarray
         the belief is not stacked over arms.
     """
     if isinstance(beliefs, GaussianBelief):
-        if isinstance(n_draws, bool) or not isinstance(n_draws, (int, np.integer)) or n_draws < 1:
-            raise ValueError(f"n_draws must be a positive integer, got {n_draws!r}")
+        n_draws = check_count(n_draws, "n_draws")
         mean, cov = jnp.asarray(beliefs.mean), jnp.asarray(beliefs.cov)
         if mean.ndim != 2:
             raise ValueError(f"beliefs must be stacked over arms (mean (K, D)), got mean of shape {mean.shape}")
@@ -87,14 +87,12 @@ def beliefs_to_datatree(beliefs, *, n_draws: int = 500, seed: int = 0, arm_names
     """
     import arviz as az
 
-    if isinstance(n_chains, bool) or not isinstance(n_chains, (int, np.integer)) or n_chains < 1:
-        raise ValueError(f"n_chains must be a positive integer, got {n_chains!r}")
-    chains = int(n_chains) if isinstance(beliefs, GaussianBelief) else 1
-    if chains > 1 and (isinstance(n_draws, bool) or not isinstance(n_draws, (int, np.integer))):
-        raise ValueError(f"n_draws must be a positive integer, got {n_draws!r}")
-    draws, source = belief_draws(beliefs, n_draws * chains if chains > 1 else n_draws, seed)
+    chains = check_count(n_chains, "n_chains") if isinstance(beliefs, GaussianBelief) else 1
     if chains > 1:
-        source += f", as {chains} chains of {n_draws}"
+        n_draws = check_count(n_draws, "n_draws") * chains
+    draws, source = belief_draws(beliefs, n_draws, seed)
+    if chains > 1:
+        source += f", as {chains} chains of {n_draws // chains}"
     n_arms, _, dim = draws.shape
     arms = list(arm_names) if arm_names is not None else list(range(n_arms))
     if len(arms) != n_arms:

@@ -24,6 +24,14 @@ def check_context(context: Array, n_features: int, *, name: str = "context", bat
         raise ValueError(f"{name} contains NaN or infinite values")
 
 
+def check_count(value, name: str, *, minimum: int = 1) -> int:
+    """``value`` as an int when it is an integer (not a bool) of at least ``minimum``; else a ``ValueError`` naming it."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        kind = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
+        raise ValueError(f"{name} must be {kind}, got {value!r}")
+    return int(value)
+
+
 def check_outcome(outcome, n_outcomes: int) -> None:
     """Raise ``ValueError`` if ``outcome`` is not an integer label in ``0..F-1``."""
     if np.ndim(outcome) != 0:
