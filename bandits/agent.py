@@ -8,7 +8,7 @@ preference, hyperparameters) is saved to netCDF and loaded back; no pickle.
 """
 
 import json
-from dataclasses import asdict
+from dataclasses import fields
 
 import jax
 import jax.numpy as jnp
@@ -17,13 +17,17 @@ import xarray as xr
 
 from bandits.netcdf import check_format, format_stamp
 from bandits.policies import POLICIES, make_policy
-from bandits.policies.base import decision_view
+from bandits.policies.base import decision_view, uses_truth
 from bandits.preferences import target_preference, validate_preference
 from inference.arms import arm_beliefs
-from inference.backend import fallback_backend
+from inference.backends import fallback_backend
+from inference.backends.base import info_dict
 from inference.history import DEFAULT_BUCKET, fit_histories
 from inference.validation import check_context, check_count, check_index, check_outcome, check_seed
-from models import code_outcome, get_model
+from models import check_precision, code_outcome, computing_in, get_model, with_precision
+
+#: The ``fold_in`` tag of the initial state's key (update ``n`` folds in ``n``, far below it).
+_INIT_STREAM = 2**31 - 1
 
 
 def _policy_name(policy) -> str:
@@ -90,6 +94,9 @@ class Agent:
         ``fold_in(PRNGKey(seed), n)`` with ``n`` the observations so far, so
         NUTS and SVI get fresh draws at every update and a saved agent goes on
         with the same stream.
+    precision : {"float64", "float32"}
+        The floating type every method of the agent computes in
+        (:func:`models.computing_in`; no global JAX switch). Saved with the agent.
     backend_options : dict, optional
         Options of the back-end (see :func:`inference.get_backend`).
     model : str or ArmModel
@@ -108,6 +115,7 @@ class Agent:
     1
     """
 
+    @with_precision
     def __init__(
         self,
         n_arms: int,
@@ -126,13 +134,15 @@ class Agent:
         bucket: int = DEFAULT_BUCKET,
         horizon: int | None = None,
         seed: int = 0,
+        precision: str = "float64",
     ):
+        self.precision = check_precision(precision)
         self.label_names = tuple(label_names)
         self.n_arms, self.n_features = int(n_arms), int(n_features)
         self.policy = make_policy(policy) if isinstance(policy, str) else policy
         self.policy_name = _policy_name(self.policy)
-        if self.policy_name == "oracle":
-            raise ValueError("the oracle needs the true parameters; it runs only in the simulator")
+        if uses_truth(self.policy):
+            raise ValueError(f"policy {self.policy_name!r} needs the true parameters; it runs only in the simulator")
         self.model = get_model(model)
         if backend is None:
             backend = fallback_backend(self.model)
@@ -157,7 +167,8 @@ class Agent:
             **self.backend_options,
         )
         self.counts = np.zeros(n_arms, dtype=np.int64)
-        self.state = self._fit_histories(self._arms.init(), 0)
+        self.state = self._fit_histories(self._arms.init(self._key(_INIT_STREAM)), 0)
+        self.last_update_info: dict = {}
         self.reward_sums = np.zeros(n_arms)
         self.label_counts = np.zeros((self.n_arms, self.n_outcomes), dtype=np.int64)
         self.last_info = None
@@ -165,6 +176,10 @@ class Agent:
         self._select = jax.jit(self.policy.select)
         self._update = jax.jit(self._arms.update)
         self._beliefs = jax.jit(self._arms.beliefs)
+
+    def _key(self, stream: int) -> jax.Array:
+        """Key ``stream`` of the agent's seed: update ``n`` uses stream ``n``, the initial state :data:`_INIT_STREAM`."""
+        return jax.random.fold_in(jax.random.PRNGKey(self.seed), stream)
 
     def _fit_histories(self, state, arm: int):
         """``state`` with a batch back-end's buffers at the bucket that holds every arm's rows plus one at ``arm``."""
@@ -177,9 +192,11 @@ class Agent:
 
     @property
     def n_outcomes(self) -> int:
+        """F, the number of labels."""
         return len(self.label_names)
 
     @property
+    @with_precision
     def belief(self):
         """The current belief per arm (stacked over K)."""
         return self._beliefs(self.state)
@@ -190,8 +207,10 @@ class Agent:
 
     @property
     def target(self) -> int:
+        """The preferred label now (the argmax of the preference)."""
         return int(np.argmax(self.preference))
 
+    @with_precision
     def set_preference(self, preference) -> None:
         """Set the preference: a label name, a label index, or a distribution over labels.
 
@@ -208,6 +227,7 @@ class Agent:
             preference = target_preference(int(preference), self.n_outcomes)
         self.preference = validate_preference(preference, self.n_outcomes)
 
+    @with_precision
     def decide(self, key, contexts) -> int:
         """Choose an arm given the contexts ``(K, C)`` that the sites show now."""
         contexts = _as_array(contexts, self._dtype, "contexts")
@@ -227,6 +247,7 @@ class Agent:
         arm, self.last_info = self._select(key, view)
         return int(arm)
 
+    @with_precision
     def observe(self, arm: int, context, outcome: int, key=None) -> None:
         """Update arm ``arm``'s belief with ``outcome`` seen at ``context``.
 
@@ -248,17 +269,19 @@ class Agent:
                 f"{self.backend_name!r}; build the agent with a larger capacity="
             )
         if key is None:  # a fresh key per update, from the agent's own seed and the updates made so far
-            key = jax.random.fold_in(jax.random.PRNGKey(self.seed), int(self.counts.sum()))
+            key = self._key(int(self.counts.sum()))
         state = self._fit_histories(self.state, arm)  # room for this observation
         coded = code_outcome(self.model, jnp.asarray(outcome), self.target)
-        state = self._update(key, state, jnp.asarray(arm), context, coded)
+        state, info = self._update(key, state, jnp.asarray(arm), context, coded)
         jax.block_until_ready(state)
         # all checks passed and the update ran: only now does the agent change
         self.state = state
+        self.last_update_info = {k: np.asarray(v) for k, v in info_dict(info).items()}
         self.counts[arm] += 1
         self.reward_sums[arm] += float(outcome == self.target)
         self.label_counts[arm, outcome] += 1
 
+    @with_precision
     def to_dataset(self) -> xr.Dataset:
         """The agent's state as an xarray Dataset.
 
@@ -269,12 +292,12 @@ class Agent:
         back-end (a Gaussian, a history with NUTS draws, guide parameters)
         saves and loads exactly, and a file whose state has another structure
         is refused by name; ``counts``, ``reward_sums``, ``label_counts`` and
-        ``preference`` sit beside. The file is agent format 2
+        ``preference`` sit beside. The file is agent format 3
         (:data:`bandits.netcdf.FORMAT_VERSIONS`).
         """
         config = {
             "policy": self.policy_name,
-            "policy_params": asdict(self.policy),
+            "policy_params": {f.name: getattr(self.policy, f.name) for f in fields(self.policy) if f.init},
             "backend": self.backend_name,
             "backend_options": self.backend_options,
             "model": self.model.name,
@@ -283,6 +306,7 @@ class Agent:
             "bucket": self.bucket,
             "horizon": self.horizon,
             "seed": self.seed,
+            "precision": self.precision,
             "prior_mean": self.prior_mean,
             "prior_var": self.prior_var,
             "n_features": self.n_features,
@@ -305,6 +329,7 @@ class Agent:
             attrs={"aif_cmab_agent": json.dumps(config), **format_stamp("agent")},
         )
 
+    @with_precision
     def to_arviz(self, n_draws: int = 500, seed: int = 0, *, arm_names=None, feature_names=None):
         """The arms' beliefs as an ArviZ DataTree (``posterior`` group; :func:`inference.beliefs_to_datatree`).
 
@@ -331,6 +356,7 @@ class Agent:
             attrs={"model": self.model.name, "backend": self.backend_name, "observations": int(self.counts.sum())},
         )
 
+    @with_precision
     def save(self, path) -> None:
         """Write the state to netCDF atomically (:mod:`bandits.files`): an interrupted save leaves the old file."""
         from bandits.netcdf import write_netcdf
@@ -378,6 +404,7 @@ class Agent:
                 bucket=config.get("bucket", DEFAULT_BUCKET),
                 horizon=config.get("horizon"),
                 seed=config.get("seed", 0),
+                precision=config.get("precision", "float64"),
                 backend_options=config.get("backend_options"),
                 model=config.get("model", "softmax_arm"),
                 model_options=config.get("model_options"),
@@ -400,7 +427,8 @@ class Agent:
                 raise ValueError(f"{path}: state variable {name} has shape {value.shape}, expected {leaf.ndim} axes like {leaf.shape}")
             if np.issubdtype(value.dtype, np.floating) and not np.all(np.isfinite(value)):
                 raise ValueError(f"{path}: state variable {name} holds NaN or infinite values")
-            loaded.append(jnp.asarray(value.astype(leaf.dtype)))
+            with computing_in(agent.precision):
+                loaded.append(jnp.asarray(value.astype(leaf.dtype)))
         k, f = agent.n_arms, agent.n_outcomes
         arrays = {"counts": (k,), "reward_sums": (k,), "label_counts": (k, f)}
         for name, shape in arrays.items():

@@ -27,7 +27,7 @@ from jax import Array
 
 from bandits.preferences import validate_preference
 from inference.belief import LatentBelief, is_draws
-from inference.outcome_integrals import APPROXIMATIONS, OutcomeIntegrals, OutcomeMoments, get_integrals
+from inference.outcome_integrals import APPROXIMATIONS, OutcomeIntegrals, OutcomeMoments, approximation_options, get_integrals
 from inference.predictive import outcome_moments
 from inference.validation import check_context, is_concrete
 
@@ -69,8 +69,13 @@ def arm_efe(integrals: OutcomeIntegrals, key: Array, belief, context: Array, log
     return efe_from_moments(outcome_moments(integrals, key, belief, context), log_pref)
 
 
-def all_arms_efe(integrals: OutcomeIntegrals, key: Array, beliefs, contexts: Array, log_pref: Array) -> EFE:
-    """EFE of every arm: beliefs stacked over K, contexts (K, C); fields (K,)."""
+def all_arms_efe(integrals: OutcomeIntegrals, key: Array | None, beliefs, contexts: Array, log_pref: Array) -> EFE:
+    """EFE of every arm: beliefs stacked over K, contexts (K, C); fields (K,).
+
+    ``key`` may be None for an approximation that draws nothing (``integrals.needs_key`` False, or a sample belief).
+    """
+    if key is None:
+        return jax.vmap(lambda b, x: arm_efe(integrals, None, b, x, log_pref))(beliefs, contexts)
     keys = jax.random.split(key, contexts.shape[0])
     return jax.vmap(lambda k, b, x: arm_efe(integrals, k, b, x, log_pref))(keys, beliefs, contexts)
 
@@ -87,7 +92,7 @@ def expected_free_energy(
     preference: Array,
     method: str = "laplace",
     key: Array | None = None,
-    n_samples: int = 2048,
+    n_samples: int | None = None,
     **options,
 ) -> EFE:
     """EFE of one arm (context (C,)) or of every arm (contexts (K, C), belief stacked over K).
@@ -102,7 +107,7 @@ def expected_free_energy(
         One of :data:`METHODS`.
     key : PRNG key, required for ``"mc"`` on a Gaussian belief
     n_samples : int
-        Logit draws per arm for ``"mc"``.
+        Logit draws per arm for ``"mc"`` (2048 when omitted); an error for an approximation that draws none.
     **options
         Further options of the approximation (``kappa`` for ``"unscented"``).
 
@@ -117,7 +122,9 @@ def expected_free_energy(
         Unknown method, missing key, ``n_samples <= 0``, a preference that is
         not a distribution, or contexts of the wrong shape or with NaN.
     """
-    integrals = get_integrals(method, n_samples=n_samples, **options)
+    if n_samples is None and method in APPROXIMATIONS and "n_samples" in approximation_options(method):
+        n_samples = 2048
+    integrals = get_integrals(method, **options, **({} if n_samples is None else {"n_samples": n_samples}))
     dim, batched = _dim_and_batch(belief)
     n_out = np.shape(preference)[-1] if np.ndim(preference) else 0
     dtype = jax.tree.leaves(belief)[0].dtype
@@ -139,10 +146,8 @@ def expected_free_energy(
         preference = validate_preference(preference, n_out)
     log_pref = jnp.log(jnp.asarray(preference, dtype=dtype))
     context = jnp.asarray(context, dtype=dtype)
-    if key is None:
-        if integrals.needs_key and not is_draws(belief):
-            raise ValueError(f"method {method!r} draws samples: pass a PRNG key")
-        key = jax.random.PRNGKey(0)
+    if key is None and integrals.needs_key and not is_draws(belief):
+        raise ValueError(f"method {method!r} draws samples: pass a PRNG key")
     if not batched:
         return arm_efe(integrals, key, belief, context, log_pref)
     return all_arms_efe(integrals, key, belief, context, log_pref)

@@ -33,6 +33,7 @@ class EnvironmentArrays(NamedTuple):
 
     @classmethod
     def from_instance(cls, instance: BanditInstance, dtype=None) -> "EnvironmentArrays":
+        """The instance's pools, labels and Theta* as JAX arrays of ``dtype`` (the default float type otherwise)."""
         dtype = dtype or jnp.result_type(float)
         return cls(
             jnp.asarray(instance.theta, dtype),

@@ -74,14 +74,17 @@ class BanditInstance:
 
     @property
     def n_arms(self) -> int:
+        """K, the number of sites."""
         return int(np.shape(self.theta)[0])
 
     @property
     def n_features(self) -> int:
+        """C, the context length."""
         return int(np.shape(self.theta)[1]) - 1
 
     @property
     def n_outcomes(self) -> int:
+        """F, the number of labels."""
         return int(np.shape(self.theta)[2])
 
     def site_psi(self) -> np.ndarray:

@@ -5,6 +5,8 @@ from inference._lazy import lazy_exports
 #: Public name -> the module that defines it (imported on first use: :mod:`inference._lazy`).
 _EXPORTS = {
     "run_scenario": "evaluation.experiment",
+    "resolve_experiment": "evaluation.experiment",
+    "Experiment": "evaluation.experiment",
     "oracle_reward": "evaluation.metrics",
     "pseudo_regret": "evaluation.metrics",
     "final_regret_table": "evaluation.results",

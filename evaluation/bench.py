@@ -7,7 +7,7 @@
     reads its compilations from the persistent cache (the warm time, the
     target's);
 (c) the per-step cost of the AIF loop (most of (b)) as K, F, C and the number of runs grow;
-(d) float32 against float64 for (a) (float32 in a subprocess, JAX_ENABLE_X64=0);
+(d) float32 against float64 for (a) (in the same process: :func:`models.computing_in`);
 (e) the naive reference (:mod:`evaluation.reference`: the paper's
     D-dimensional Newton per arm and outcome in NumPy/SciPy) on the same
     decision, and the speed-up over it;
@@ -31,11 +31,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import models  # noqa: F401  (float64 by default)
 from bandits.efe import expected_free_energy
 from bandits.instance import synthetic_instance
+from inference.backends.online_laplace import laplace_update
 from inference.belief import GaussianBelief, prior_belief
-from inference.laplace import laplace_update
+from models import computing_in, with_precision
 
 TARGETS = {
     "decision_ms": 1.0,
@@ -165,11 +165,9 @@ def bench_experiment_warm(n_runs: int = 100, n_steps: int = 150) -> dict:
 
 
 def bench_float32(repeats: int = 100) -> dict:
-    """(d) (a) again in a fresh process with float32."""
-    code = f"import json; from evaluation.bench import bench_decision; print(json.dumps(bench_decision({repeats})))"
-    env = dict(os.environ, JAX_ENABLE_X64="0")
-    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600, check=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    """(d) (a) again with float32 (JAX's 64-bit mode off inside :func:`models.computing_in`)."""
+    with computing_in("float32"):
+        return bench_decision(repeats)
 
 
 def _load_naive(path=None):
@@ -227,8 +225,8 @@ def bench_update_growth(backend: str = "laplace-batch", lengths=(16, 32, 64, 128
     out = {}
     for length in lengths:
         arms = arm_beliefs(backend, n_arms=k, n_features=c, n_labels=f, capacity=length)
-        state = jax.tree.map(lambda a: jnp.broadcast_to(a, (n_runs,) + a.shape), arms.init())
-        update = jax.jit(jax.vmap(lambda s, key, x, o: arms.update(key, s, 0, x, o), in_axes=(0, 0, None, None)))
+        state = jax.vmap(arms.init)(jax.random.split(jax.random.PRNGKey(length), n_runs))
+        update = jax.jit(jax.vmap(lambda s, key, x, o: arms.update(key, s, 0, x, o)[0], in_axes=(0, 0, None, None)))
 
         def observe(state, i):
             keys = jax.random.split(jax.random.PRNGKey(i), n_runs)
@@ -245,8 +243,13 @@ def bench_update_growth(backend: str = "laplace-batch", lengths=(16, 32, 64, 128
     return {"backend": backend, "runs": n_runs, "update_s": out}
 
 
-def run_bench(*, quick: bool = False, naive: bool = True, naive_path=None, progress: bool = False, backends=()) -> dict:
+@with_precision
+def run_bench(
+    *, quick: bool = False, naive: bool = True, naive_path=None, progress: bool = False, backends=(), precision: str = "float64"
+) -> dict:
     """All of (a)-(g) ((f) for the ``backends`` named); ``quick`` shrinks (b), (c), (f) and (g) for a smoke test.
+
+    Everything but (d) runs at ``precision`` (float64 by default).
 
     (e) times :mod:`evaluation.reference` (or the module at ``naive_path``) unless ``naive`` is false.
     """

@@ -37,14 +37,16 @@ back into the Dataset.
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import arviz as az
 import jax
 import jax.numpy as jnp
 import numpy as np
 import xarray as xr
+from jax import Array
 from scipy.stats import spearmanr
 from tqdm.auto import tqdm
 
@@ -52,16 +54,14 @@ from bandits.efe import METHODS, all_arms_efe
 from bandits.netcdf import check_format, format_stamp
 from bandits.policies import ActiveInference
 from inference.arms import starting_belief
-from inference.backend import batch_backend, check_backend, default_backend, keeps_history, model_hyperparameters
+from inference.backends import backend_spec, build_backend, check_backend, default_backend, keeps_history
+from inference.backends.nuts import run_nuts
 from inference.belief import GaussianBelief, SampleBelief
 from inference.history import History
-from inference.laplace import online_laplace
-from inference.model_density import flat_model
-from inference.nuts import run_nuts
-from inference.outcome_integrals import get_integrals, moments_from_draws
+from inference.outcome_integrals import approximation_options, get_integrals, moments_from_draws
 from inference.predictive import draws_logits
 from inference.validation import check_count
-from models import code_outcome, code_preference, get_model
+from models import code_outcome, code_preference, get_model, with_precision
 
 #: Draws of a Gaussian belief of a model other than the softmax arm (as :func:`inference.arms.arm_beliefs`).
 BELIEF_DRAWS = 512
@@ -231,12 +231,32 @@ def _map_states(fn, histories: History, key):
     return jax.jit(jax.vmap(jax.vmap(fn)))(keys, histories)
 
 
-def _model_parts(config: AnalysisConfig, n_features: int, n_labels: int, prior_mean: float, prior_var: float, dtype=None):
-    """``(model, flat, n_outcomes, hyperparameters)`` of the analysis' model."""
+def analysis_spec(
+    config: AnalysisConfig, backend: str, n_features: int, n_labels: int, capacity: int, prior_mean: float, prior_var: float, dtype=None
+):
+    """The :class:`~inference.backends.BackendSpec` of ``backend`` for the analysis' model (:func:`inference.backends.backend_spec`)."""
     model = get_model(config.model)
-    hyper = model_hyperparameters(model, prior_mean, prior_var, config.model_options)
-    n_out = model.n_model_outcomes(n_labels)
-    return model, flat_model(model, n_features, n_out, dtype=dtype, **hyper), n_out, hyper
+    return backend_spec(
+        backend,
+        model=model,
+        n_features=n_features,
+        n_outcomes=model.n_model_outcomes(n_labels),
+        capacity=capacity,
+        prior_mean=prior_mean,
+        prior_var=prior_var,
+        model_options=config.model_options,
+        dtype=dtype,
+    )
+
+
+def latent_belief(spec, key, dtype):
+    """``belief -> what the policies see`` for the analysis' model: the belief itself, or each arm's parameter
+    from ``BELIEF_DRAWS`` draws ``eps`` of ``key`` (:func:`inference.arms.param_belief`)."""
+    _, to_belief = starting_belief(spec.flat, spec.model, spec.n_features, spec.hyperparameters, dtype)
+    if to_belief is None:
+        return lambda belief: belief
+    eps = jax.random.normal(key, (BELIEF_DRAWS, spec.flat.dim), dtype)
+    return lambda belief: to_belief(belief, eps)
 
 
 def fit_beliefs(
@@ -254,36 +274,41 @@ def fit_beliefs(
 
     ``prior`` starts the online Laplace and the batch back-ends;
     ``prior_mean, prior_var`` are the NumPyro program's. With a ``config``
-    whose model is not the softmax arm, ``n_outcomes`` is the number the
-    program sees, and the beliefs are over each arm's parameter
-    (:func:`inference.arms.param_belief`).
+    whose model is not the softmax arm, ``n_outcomes`` is the number of labels, and the beliefs are over each arm's parameter
+    (:func:`inference.arms.param_belief`). An online back-end chains its update over the rows; a back-end that
+    keeps a history conditions on all rows but the last, then updates with the last (its warm start).
     """
     cap, n_features = histories.contexts.shape[-2:]
     config = config or AnalysisConfig(backends=(name,))
     if get_model(config.model).gaussian_prior:
         n_outcomes = prior.mean.shape[-1] // (n_features + 1)
-    if name == "laplace":
-        backend = online_laplace()
+    dtype = prior.mean.dtype
+    spec = analysis_spec(config, name, n_features, n_outcomes, cap, prior_mean, prior_var, dtype)
+    backend = build_backend(name, spec, **(options or {}))
+    key_eps, key = jax.random.split(key)
+    if not keeps_history(name):
 
         def fn(k, hist):
+            k_init, k_rows = jax.random.split(k)
+
             def step(state, row):
-                x, o, m = row
-                new = backend.update(k, state, x, o)
+                k_row, x, o, m = row
+                new, _ = backend.update(k_row, state, x, o)
                 return jax.tree.map(lambda a, b: jnp.where(m, a, b), new, state), None
 
-            state, _ = jax.lax.scan(step, backend.init(prior), (hist.contexts, hist.outcomes, hist.mask))
+            rows = (jax.random.split(k_rows, cap), hist.contexts, hist.outcomes, hist.mask)
+            state, _ = jax.lax.scan(step, backend.init(k_init, prior), rows)
             return backend.belief(state)
 
         return _map_states(fn, histories, key)
-    model, flat, _, hyper = _model_parts(config, n_features, n_outcomes, prior_mean, prior_var, prior.mean.dtype)
-    backend = batch_backend(name, flat, cap, n_features, **(options or {}))
-    _, to_belief = starting_belief(flat, model, n_features, hyper, BELIEF_DRAWS, prior.mean.dtype)
+    to_belief = latent_belief(spec, key_eps, dtype)
 
     def fn(k, hist):
-        start = backend.init(prior)
+        k_init, k_update = jax.random.split(k)
+        start = backend.init(k_init, prior)
         last = jnp.maximum(hist.count - 1, 0)
         previous = History(hist.contexts, hist.outcomes, hist.mask & (jnp.arange(cap) < last), last)
-        new = backend.update(k, start._replace(history=previous), hist.contexts[last], hist.outcomes[last])
+        new, _ = backend.update(k_update, start._replace(history=previous), hist.contexts[last], hist.outcomes[last])
         state = jax.tree.map(lambda a, b: jnp.where(hist.count > 0, a, b), new, start)
         return to_belief(backend.belief(state))
 
@@ -307,7 +332,7 @@ def reference_draws(
     n_features = histories.contexts.shape[-1]
     if get_model(config.model).gaussian_prior:
         n_outcomes = prior.mean.shape[-1] // (n_features + 1)
-    _, flat, _, _ = _model_parts(config, n_features, n_outcomes, prior_mean, prior_var, prior.mean.dtype)
+    flat = analysis_spec(config, "nuts", n_features, n_outcomes, histories.contexts.shape[-2], prior_mean, prior_var, prior.mean.dtype).flat
 
     def chain(k, hist):
         k_init, k_run = jax.random.split(k)
@@ -355,104 +380,182 @@ def action_kl(g_ref: np.ndarray, g: np.ndarray, gamma: float) -> np.ndarray:
     return np.asarray(jnp.sum(jnp.exp(lp) * (lp - lq), axis=-1))
 
 
-def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress: bool = True) -> xr.Dataset:
-    """Run the whole analysis (see module docstring) and return its Dataset."""
-    from evaluation.experiment import run_scenario
-    from evaluation.results import package_versions
+class Reference(NamedTuple):
+    """The reference stage: long NUTS runs per (state, arm), their convergence and the EFE they give."""
+
+    run: ReferenceRun
+    rhat: np.ndarray  # (S, K) worst coordinate
+    ess: np.ndarray  # (S, K) least bulk ESS
+    G: np.ndarray  # (S, K) Monte Carlo EFE over the reference draws
+    G_se: np.ndarray
+    q: np.ndarray  # (S, K, F)
+
+
+class Inputs(NamedTuple):
+    """What every stage after the trajectories reads: the scenario, the states, the prior and the model's parts."""
+
+    scenario: Any
+    states: States
+    prior: GaussianBelief
+    spec: Any  # the BackendSpec of the reference (inference.backends.backend_spec)
+    to_belief: Callable
+    contexts: Array  # (S, K, C)
+    log_pref: Array  # (S, F)
+
+
+def analysis_inputs(instance, config: AnalysisConfig, key) -> Inputs:
+    """Stage 1, trajectories: the AIF runs whose states are analysed (:func:`collect_states`), and the model's prior."""
     from evaluation.scenarios import get_scenario
 
-    spec = get_scenario(config.scenario)
-    key = jax.random.PRNGKey(config.seed)
-    key_fit, key_ref, key_efe = jax.random.split(key, 3)
-    timings = {}
-    t0 = time.perf_counter()
-    states = collect_states(instance, spec, config)
-    timings["trajectories"] = time.perf_counter() - t0
+    scenario = get_scenario(config.scenario)
+    states = collect_states(instance, scenario, config)
     dtype = states.histories.contexts.dtype
-    model, flat, n_out, hyper = _model_parts(config, instance.n_features, instance.n_outcomes, spec.prior_mean, spec.prior_var, dtype)
-    prior, to_belief = starting_belief(flat, model, instance.n_features, hyper, BELIEF_DRAWS, dtype)
-    outcome_names = ["miss", "hit"] if model.binary else list(instance.label_names)
-    log_pref = jnp.log(jnp.asarray(states.preference, dtype))
-    contexts = jnp.asarray(states.contexts, dtype)
-    n_states, n_arms = states.contexts.shape[:2]
-    bar = tqdm(
-        total=1 + len(config.backends) * (1 + (config.regret_runs > 0) * len(config.approximations)),
-        desc="analyze-efe",
-        disable=not progress,
+    spec = analysis_spec(
+        config, "nuts", instance.n_features, instance.n_outcomes, max(config.state_steps), scenario.prior_mean, scenario.prior_var, dtype
     )
+    prior, _ = starting_belief(spec.flat, spec.model, instance.n_features, spec.hyperparameters, dtype)
+    log_pref = jnp.log(jnp.asarray(states.preference, dtype))
+    return Inputs(scenario, states, prior, spec, latent_belief(spec, key, dtype), jnp.asarray(states.contexts, dtype), log_pref)
 
-    t0 = time.perf_counter()
-    bar.set_postfix_str("reference NUTS")
-    run = reference_draws(states.histories, prior, key_ref, config, spec.prior_mean, spec.prior_var, instance.n_outcomes)
-    ref = run.draws
-    posterior = xr.Dataset({"latent": (("chain", "draw", "state", "arm", "latent_dim"), np.moveaxis(ref, (2, 3), (0, 1)))})
+
+def reference_stage(inputs: Inputs, instance, config: AnalysisConfig, key) -> Reference:
+    """Stage 2, reference: long NUTS runs per (state, arm), ArviZ's r_hat and bulk ESS, and the reference EFE."""
+    scenario = inputs.scenario
+    run = reference_draws(inputs.states.histories, inputs.prior, key, config, scenario.prior_mean, scenario.prior_var, instance.n_outcomes)
+    posterior = xr.Dataset({"latent": (("chain", "draw", "state", "arm", "latent_dim"), np.moveaxis(run.draws, (2, 3), (0, 1)))})
     rhat = az.rhat(posterior)["latent"].max("latent_dim").values
     ess = az.ess(posterior, method="bulk")["latent"].min("latent_dim").values
-    g_ref, g_ref_se, q_ref = (np.asarray(a) for a in _reference_efe(jnp.asarray(ref), contexts, log_pref, to_belief))
-    timings["reference"] = time.perf_counter() - t0
-    bar.update(1)
+    g, g_se, q = (np.asarray(a) for a in _reference_efe(jnp.asarray(run.draws), inputs.contexts, inputs.log_pref, inputs.to_belief))
+    return Reference(run, rhat, ess, g, g_se, q)
 
+
+def efe_grid(inputs: Inputs, instance, config: AnalysisConfig, key_fit, key_efe, bar=None, timings=None) -> dict:
+    """Stages 3 and 4, beliefs and EFE grid: each back-end's belief on every state, and the EFE under each approximation.
+
+    Returns ``{"G", "risk", "ambiguity": (S, K, backend, approximation), "q": (..., F)}``.
+    """
+    n_states, n_arms = inputs.states.contexts.shape[:2]
     shape = (n_states, n_arms, len(config.backends), len(config.approximations))
     out = {k: np.full(shape, np.nan) for k in ("G", "risk", "ambiguity")}
-    out["q"] = np.full(shape + (n_out,), np.nan)
+    out["q"] = np.full(shape + (inputs.spec.n_outcomes,), np.nan)
     for i, name in enumerate(config.backends):
-        bar.set_postfix_str(f"beliefs {name}")
+        if bar is not None:
+            bar.set_postfix_str(f"beliefs {name}")
         t0 = time.perf_counter()
         beliefs = fit_beliefs(
             name,
-            states.histories,
-            prior,
+            inputs.states.histories,
+            inputs.prior,
             jax.random.fold_in(key_fit, i),
             config.backend_options.get(name, {}) if keeps_history(name) else None,
-            prior_mean=spec.prior_mean,
-            prior_var=spec.prior_var,
+            prior_mean=inputs.scenario.prior_mean,
+            prior_var=inputs.scenario.prior_var,
             config=config,
             n_outcomes=instance.n_outcomes,
         )
         for j, approx in enumerate(config.approximations):
-            integrals = get_integrals(approx, n_samples=config.n_samples)
+            mc_options = {"n_samples": config.n_samples} if "n_samples" in approximation_options(approx) else {}
+            integrals = get_integrals(approx, **mc_options)
             fn = jax.jit(jax.vmap(lambda k, b, x, lp: all_arms_efe(integrals, k, b, x, lp)))
             keys = jax.random.split(jax.random.fold_in(key_efe, j), n_states)
-            efe = fn(keys, beliefs, contexts, log_pref)
+            efe = fn(keys, beliefs, inputs.contexts, inputs.log_pref)
             for var in ("G", "risk", "ambiguity", "q"):
                 out[var][:, :, i, j] = np.asarray(getattr(efe, var))
-        timings[f"beliefs_{name}"] = time.perf_counter() - t0
-        bar.update(1)
+        if timings is not None:
+            timings[f"beliefs_{name}"] = time.perf_counter() - t0
+        if bar is not None:
+            bar.update(1)
+    return out
 
-    rel = (out["G"] - g_ref[..., None, None]) / np.abs(g_ref)[..., None, None]
-    chosen_ref = np.argmin(g_ref, axis=1)
-    agree = np.argmin(out["G"], axis=1) == chosen_ref[:, None, None]
-    rank = np.full((n_states,) + shape[2:], np.nan)
+
+def agreement_metrics(G: np.ndarray, G_ref: np.ndarray, gamma: float) -> dict:
+    """Stage 5, metrics: relative EFE error, choice and rank agreement and the action KL against the reference.
+
+    ``G`` is (S, K, backend, approximation), ``G_ref`` (S, K). Returns the four
+    arrays: ``relative_error`` (S, K, b, a) and the others (S, b, a).
+    """
+    n_states, _, n_b, n_a = G.shape
+    rel = (G - G_ref[..., None, None]) / np.abs(G_ref)[..., None, None]
+    agree = np.argmin(G, axis=1) == np.argmin(G_ref, axis=1)[:, None, None]
+    rank = np.full((n_states, n_b, n_a), np.nan)
     for s in range(n_states):
-        for i in range(shape[2]):
-            for j in range(shape[3]):
-                rank[s, i, j] = spearmanr(out["G"][s, :, i, j], g_ref[s]).statistic
-    kl = action_kl(np.moveaxis(g_ref[..., None, None] * np.ones(shape), 1, -1), np.moveaxis(out["G"], 1, -1), config.gamma)
+        for i in range(n_b):
+            for j in range(n_a):
+                rank[s, i, j] = spearmanr(G[s, :, i, j], G_ref[s]).statistic
+    kl = action_kl(np.moveaxis(G_ref[..., None, None] * np.ones(G.shape), 1, -1), np.moveaxis(G, 1, -1), gamma)
+    return {"relative_error": rel, "choice_agreement": agree.astype(float), "rank_agreement": rank, "action_kl": kl}
 
-    regret = np.full(shape[2:] + (max(config.regret_runs, 1),), np.nan)
-    regret_seconds = np.full(shape[2:], np.nan)
-    if config.regret_runs > 0:
-        for i, name in enumerate(config.backends):
-            for j, approx in enumerate(config.approximations):
+
+def regret_stage(inputs: Inputs, instance, config: AnalysisConfig, bar=None):
+    """Stage 6, regret: a short AIF experiment per (back-end, approximation); ``(final regret (b, a, run), seconds (b, a))``."""
+    from evaluation.experiment import run_scenario
+
+    n_b, n_a = len(config.backends), len(config.approximations)
+    regret = np.full((n_b, n_a, max(config.regret_runs, 1)), np.nan)
+    seconds = np.full((n_b, n_a), np.nan)
+    if config.regret_runs <= 0:
+        return regret, seconds
+    for i, name in enumerate(config.backends):
+        for j, approx in enumerate(config.approximations):
+            if bar is not None:
                 bar.set_postfix_str(f"regret {name}/{approx}")
-                ds = run_scenario(
-                    spec,
-                    policies={"aif": ActiveInference(config.gamma, method=approx, n_samples=config.n_samples)},
-                    n_runs=config.regret_runs,
-                    n_steps=config.regret_steps,
-                    seed=config.seed,
-                    backend=name,
-                    backend_options=config.runner_options.get(name, {}),
-                    instance=instance,
-                    progress=False,
-                    model=config.model,
-                    model_options=config.model_options,
-                )
-                regret[i, j] = ds["cumulative_regret"].isel(step=-1).sel(policy="aif").values
-                regret_seconds[i, j] = float(ds["run_seconds"].sel(policy="aif") + ds["compile_seconds"].sel(policy="aif"))
+            ds = run_scenario(
+                inputs.scenario,
+                policies={"aif": ActiveInference(config.gamma, method=approx, n_samples=config.n_samples)},
+                n_runs=config.regret_runs,
+                n_steps=config.regret_steps,
+                seed=config.seed,
+                backend=name,
+                backend_options=config.runner_options.get(name, {}),
+                instance=instance,
+                progress=False,
+                model=config.model,
+                model_options=config.model_options,
+            )
+            regret[i, j] = ds["cumulative_regret"].isel(step=-1).sel(policy="aif").values
+            seconds[i, j] = float(ds["run_seconds"].sel(policy="aif") + ds["compile_seconds"].sel(policy="aif"))
+            if bar is not None:
                 bar.update(1)
-    bar.close()
+    return regret, seconds
 
+
+@with_precision
+def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress: bool = True, precision: str = "float64") -> xr.Dataset:
+    """Run the whole analysis (see module docstring) and return its Dataset, computed at ``precision`` (:func:`models.computing_in`).
+
+    Six named stages: :func:`analysis_inputs` (trajectories), :func:`reference_stage`,
+    :func:`efe_grid` (beliefs and the EFE grid), :func:`agreement_metrics`,
+    :func:`regret_stage`, then :func:`analysis_dataset`.
+    """
+    key_fit, key_ref, key_efe = jax.random.split(jax.random.PRNGKey(config.seed), 3)
+    timings = {}
+    t0 = time.perf_counter()
+    inputs = analysis_inputs(instance, config, key_ref)
+    timings["trajectories"] = time.perf_counter() - t0
+    total = 1 + len(config.backends) * (1 + (config.regret_runs > 0) * len(config.approximations))
+    with tqdm(total=total, desc="analyze-efe", disable=not progress) as bar:
+        t0 = time.perf_counter()
+        bar.set_postfix_str("reference NUTS")
+        reference = reference_stage(inputs, instance, config, key_ref)
+        timings["reference"] = time.perf_counter() - t0
+        bar.update(1)
+        out = efe_grid(inputs, instance, config, key_fit, key_efe, bar, timings)
+        metrics = agreement_metrics(out["G"], reference.G, config.gamma)
+        regret = regret_stage(inputs, instance, config, bar)
+    return analysis_dataset(inputs, reference, out, metrics, regret, instance, config, timings)
+
+
+def analysis_dataset(
+    inputs: Inputs, reference: Reference, out: dict, metrics: dict, regret, instance, config: AnalysisConfig, timings: dict
+):
+    """The analysis Dataset (analysis format, :data:`bandits.netcdf.FORMAT_VERSIONS`) from the stages' outputs."""
+    from evaluation.results import package_versions
+
+    states, model, n_out = inputs.states, inputs.spec.model, inputs.spec.n_outcomes
+    run, ref = reference.run, reference.run.draws
+    regret, regret_seconds = regret
+    n_states = states.contexts.shape[0]
+    outcome_names = ["miss", "hit"] if model.binary else list(instance.label_names)
     dims4 = ("state", "arm", "backend", "approximation")
     keep = np.unique(np.linspace(0, ref.shape[3] - 1, min(config.keep_draws, ref.shape[3])).round().astype(int))
     kept = {}
@@ -477,21 +580,21 @@ def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress
             "risk": (dims4, out["risk"]),
             "ambiguity": (dims4, out["ambiguity"]),
             "q": (dims4 + ("outcome",), out["q"]),
-            "relative_error": (dims4, rel),
-            "G_ref": (("state", "arm"), g_ref),
-            "G_ref_se": (("state", "arm"), g_ref_se),
-            "q_ref": (("state", "arm", "outcome"), q_ref),
-            "reference_rhat": (("state", "arm"), rhat),
-            "reference_ess_bulk": (("state", "arm"), ess),
+            "relative_error": (dims4, metrics["relative_error"]),
+            "G_ref": (("state", "arm"), reference.G),
+            "G_ref_se": (("state", "arm"), reference.G_se),
+            "q_ref": (("state", "arm", "outcome"), reference.q),
+            "reference_rhat": (("state", "arm"), reference.rhat),
+            "reference_ess_bulk": (("state", "arm"), reference.ess),
             "n_obs": (("state", "arm"), np.asarray(states.histories.count)),
             "history_context": (("state", "arm", "row", "feature"), np.asarray(states.histories.contexts)),
             "history_observed": (("state", "arm", "row"), np.asarray(states.histories.outcomes)),
             "history_mask": (("state", "arm", "row"), np.asarray(states.histories.mask).astype(np.int8)),
             "context": (("state", "arm", "feature"), np.asarray(states.contexts)),
             "preference": (("state", "outcome"), states.preference),
-            "choice_agreement": (("state", "backend", "approximation"), agree.astype(float)),
-            "rank_agreement": (("state", "backend", "approximation"), rank),
-            "action_kl": (("state", "backend", "approximation"), kl),
+            "choice_agreement": (("state", "backend", "approximation"), metrics["choice_agreement"]),
+            "rank_agreement": (("state", "backend", "approximation"), metrics["rank_agreement"]),
+            "action_kl": (("state", "backend", "approximation"), metrics["action_kl"]),
             "final_regret": (("backend", "approximation", "regret_run"), regret),
             "regret_seconds": (("backend", "approximation"), regret_seconds),
             **kept,

@@ -1,15 +1,37 @@
-"""One call from a scenario to a results Dataset: the path the CLI and notebooks take."""
+"""From a scenario to a results Dataset: :func:`resolve_experiment` turns names into objects, :func:`run_scenario` runs them."""
 
 import dataclasses
+from typing import NamedTuple
 
 from bandits.instance import BanditInstance
 from bandits.policies import parse_policies
 from evaluation.results import to_dataset
 from evaluation.runner import ExperimentConfig, run_experiment
 from evaluation.scenarios import Scenario, get_scenario
+from models import with_precision
 
 
-def run_scenario(
+class Experiment(NamedTuple):
+    """An experiment with every name resolved (:func:`resolve_experiment`).
+
+    Attributes
+    ----------
+    scenario : Scenario
+        Its preference schedule.
+    policies : dict
+        Label -> policy object.
+    config : ExperimentConfig
+        Sizes, seed, model and back-end (checked).
+    instance : BanditInstance
+    """
+
+    scenario: Scenario
+    policies: dict
+    config: ExperimentConfig
+    instance: BanditInstance
+
+
+def resolve_experiment(
     scenario: str | Scenario = "stationary",
     *,
     policies: str | dict | None = None,
@@ -24,10 +46,12 @@ def run_scenario(
     progress: bool = True,
     model: str | None = None,
     model_options: dict | None = None,
-):
-    """Run a scenario and return its results Dataset.
+) -> Experiment:
+    """Turn the names of an experiment into the objects that run it: the one place where that happens.
 
-    Every argument left ``None`` takes the scenario file's value.
+    Every argument left ``None`` takes the scenario file's value. The CLI, the
+    sweeps, the trials grid and the EFE analysis all reach the runner through
+    here (by :func:`run_scenario`); later layers receive objects.
 
     Parameters
     ----------
@@ -57,8 +81,18 @@ def run_scenario(
         A registered arm model (:func:`models.available_models`); default: the scenario's (the softmax arm).
     model_options : dict, optional
         Hyperparameters of the model's program (``concentration``, ``pool_scale``), over the scenario's.
+
+    Returns
+    -------
+    Experiment
+
+    Raises
+    ------
+    ValueError
+        For an unknown scenario, policy, model, back-end or approximation, ``efe``
+        without an ``aif`` policy, or a bad count (:class:`~evaluation.runner.ExperimentConfig`).
     """
-    from inference.backend import fallback_backend
+    from inference.backends import fallback_backend, keeps_history
     from models import get_model
 
     spec = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
@@ -79,7 +113,7 @@ def run_scenario(
         if not any(isinstance(p, ActiveInference) for p in policies.values()):
             raise ValueError("efe sets the approximation of the aif policy, and no aif policy is run")
         policies = {n: dataclasses.replace(p, method=efe) if isinstance(p, ActiveInference) else p for n, p in policies.items()}
-    if backend is None and spec.backend == "laplace":  # the scenario's online default may not fit the model
+    if backend is None and not keeps_history(spec.backend):  # the scenario's online default may not fit the model
         backend = fallback_backend(arm_model)
     # The scenario's back-end options are for its own back-end.
     scenario_options = spec.backend_options if backend in (None, spec.backend) else {}
@@ -103,8 +137,24 @@ def run_scenario(
         from bandits.scene.default import resolve_instance
 
         instance = resolve_instance(instance, progress=progress)
+    return Experiment(spec, policies, config, instance)
+
+
+@with_precision
+def run_scenario(scenario: str | Scenario = "stationary", *, precision: str = "float64", **names):
+    """Run a scenario and return its results Dataset: :func:`resolve_experiment`, then the runner.
+
+    ``names`` are the keywords of :func:`resolve_experiment` (``policies``,
+    ``n_runs``, ``n_steps``, ``mode``, ``seed``, ``backend``, ``backend_options``,
+    ``efe``, ``instance``, ``progress``, ``model``, ``model_options``); every one
+    left out or ``None`` takes the scenario file's value. ``precision``
+    (``"float64"`` or ``"float32"``) is the floating type of the run
+    (:func:`models.computing_in`; no global JAX switch).
+    """
+    spec, policies, config, instance = resolve_experiment(scenario, **names)
     preferences, targets = spec.schedule(instance, config.n_steps)
-    draws, results = run_experiment(instance, policies, preferences, targets, config, progress=progress)
+    progress = names.get("progress", True)
+    draws, results = run_experiment(instance, policies, preferences, targets, config, progress=progress, precision=precision)
     return to_dataset(
         instance,
         draws,

@@ -412,6 +412,8 @@ def write_report(results_dir, out=None, *, instance_ds=None, instance_figures: s
     """Write the figures into ``results_dir/figures`` and the report to ``out`` (default ``results_dir/REPORT.md``).
 
     Reads ``stationary.nc`` and ``dynamic.nc`` (required) and ``trials.nc`` (optional) from ``results_dir``.
+    The report is its sections in order: :func:`_header` (with the instance), :func:`_regret_section`,
+    the trouble counts, :func:`_claims_section`, :func:`_figures_section` and the initial trials.
 
     Raises
     ------
@@ -420,7 +422,18 @@ def write_report(results_dir, out=None, *, instance_ds=None, instance_figures: s
     """
     results_dir = Path(results_dir)
     out = results_dir / "REPORT.md" if out is None else Path(out)
-    figs = results_dir / "figures"
+    data = read_report_results(results_dir)
+    recorded = check_same_instance(data, instance_ds)
+    lines = _header(data, instance_ds, recorded) + _regret_section(data) + _trouble_section(data) + _claims_section(data)
+    lines += _figures_section(data, results_dir / "figures", out, instance_figures)
+    trials_path = results_dir / "trials.nc"
+    if trials_path.exists():
+        lines += _trials_section(trials_path)
+    return write_text(out, "\n".join(lines) + "\n")
+
+
+def read_report_results(results_dir: Path) -> dict:
+    """``{"stationary": ds, "dynamic": ds}`` from ``results_dir``, refusing files without the regrets the report needs."""
     data = {name: open_results(results_dir / f"{name}.nc") for name in ("stationary", "dynamic")}
     for name, ds in data.items():
         missing = [v for v in (*REGRETS, "site_psi", "hit", "oracle_reward") if v not in ds]
@@ -428,11 +441,13 @@ def write_report(results_dir, out=None, *, instance_ds=None, instance_figures: s
             raise ValueError(
                 f"{results_dir / (name + '.nc')} holds no {', '.join(missing)} (written by an older aif-cmab); run the experiment again"
             )
-    recorded = check_same_instance(data, instance_ds)
-    rel = lambda p: Path(p).resolve().relative_to(out.parent.resolve()).as_posix()  # noqa: E731
-    runs = {scen: (ds.sizes["run"], ds.sizes["step"]) for scen, ds in data.items()}
+    return data
+
+
+def _header(data: dict, instance_ds, recorded) -> list[str]:
+    """Title, the instance section and what each policy knows."""
     names = list(dict.fromkeys(str(p) for ds in (data["dynamic"], data["stationary"]) for p in ds["policy"].values))
-    lines = [
+    return [
         "# Reproduction of Wakayama et al. (2024) on the default instance",
         "",
         f"Written by `aif-cmab report` on {time.strftime('%Y-%m-%d %H:%M')}. Every number below is computed from the "
@@ -445,6 +460,13 @@ def write_report(results_dir, out=None, *, instance_ds=None, instance_figures: s
         "",
         markdown_table([[n, knowledge(n)] for n in names], ["policy", "what it decides from"]),
         "",
+    ]
+
+
+def _regret_section(data: dict) -> list[str]:
+    """The final realised, site and pseudo-regret per scenario and policy."""
+    runs = {scen: (ds.sizes["run"], ds.sizes["step"]) for scen, ds in data.items()}
+    return [
         "## Final regret",
         "",
         "The headline is the paper's **realised regret**: the cumulative reward of best-fit selection (the oracle, "
@@ -456,16 +478,26 @@ def write_report(results_dir, out=None, *, instance_ds=None, instance_figures: s
         "",
         "Runs x steps: " + ", ".join(f"{s} {r} x {t}" for s, (r, t) in runs.items()) + ".",
         "",
-        *_trouble_section(data),
+    ]
+
+
+def _claims_section(data: dict) -> list[str]:
+    """The paper's claims, each with its verdict here and the measured numbers."""
+    found = claims(data["stationary"], data["dynamic"])
+    lines = [
         "## The paper's claims",
         "",
+        markdown_table([[c["claim"], c["verdict"], c["measured"]] for c in found], ["claim", "here", "measured"]),
+        "",
     ]
-    found = claims(data["stationary"], data["dynamic"])
-    lines += [markdown_table([[c["claim"], c["verdict"], c["measured"]] for c in found], ["claim", "here", "measured"]), ""]
-    lines += [f"- **{c['claim']}** ({c['verdict']}): {c['why']}" for c in found if c["why"]]
-    lines += [""]
+    return lines + [f"- **{c['claim']}** ({c['verdict']}): {c['why']}" for c in found if c["why"]] + [""]
+
+
+def _figures_section(data: dict, figs: Path, out: Path, instance_figures) -> list[str]:
+    """Draw the figures into ``figs`` and link them (paths relative to the report at ``out``)."""
+    rel = lambda p: Path(p).resolve().relative_to(out.parent.resolve()).as_posix()  # noqa: E731
     paths = _figures(data, figs)
-    lines += ["## Figures", ""]
+    lines = ["## Figures", ""]
     for key, caption in CAPTIONS.items():
         lines += [f"![{key}]({rel(paths[key])})", "", caption, ""]
     if instance_figures:
@@ -473,7 +505,4 @@ def write_report(results_dir, out=None, *, instance_ds=None, instance_figures: s
             p = Path(instance_figures) / f"{name}.png"
             if p.exists():
                 lines += [f"![{name}]({rel(p)})", "", f"Instance: {name.replace('_', ' ')}.", ""]
-    trials_path = results_dir / "trials.nc"
-    if trials_path.exists():
-        lines += _trials_section(trials_path)
-    return write_text(out, "\n".join(lines) + "\n")
+    return lines

@@ -33,10 +33,11 @@ from bandits.environment import EnvironmentArrays, StepDraw, check_mode, draw_ex
 from bandits.instance import BanditInstance
 from bandits.policies.base import PolicyInfo, decision_view
 from inference.arms import ArmBeliefs, arm_beliefs
-from inference.backend import batch_backends, check_backend, keeps_history
+from inference.backends import batch_backends, check_backend, keeps_history
+from inference.backends.base import info_dict
 from inference.history import DEFAULT_BUCKET, fit_histories, history_length
 from inference.validation import check_count, check_seed
-from models import code_outcome, get_model
+from models import code_outcome, get_model, with_precision
 
 #: Options of a batch back-end's history that the runner reads (the back-end never sees them):
 #: ``capacity``, the most rows one arm (a pooled model: all arms) may hold, ``n_steps`` by default;
@@ -179,17 +180,32 @@ def make_step(policy, arms: ArmBeliefs, horizon: int):
         reward = (outcome == target).astype(carry.reward_sums.dtype)
         state = carry.state
         dtype = carry.reward_sums.dtype
+        update_args = (key_update, state, arm, draw.contexts[arm], code_outcome(model, outcome, target))
         if policy.uses_belief:
-            state = arms.update(key_update, state, arm, draw.contexts[arm], code_outcome(model, outcome, target))
-            diagnostics = {k: jnp.asarray(v, dtype) for k, v in arms.diagnostics(state, arm).items()}
-        else:
-            diagnostics = {k: jnp.full(jnp.shape(v), jnp.nan, dtype) for k, v in arms.diagnostics(state, arm).items()}
+            state, info_update = arms.update(*update_args)
+            diagnostics = {k: jnp.asarray(v, dtype) for k, v in info_dict(info_update).items()}
+        else:  # no update: the back-end's info fields, NaN
+            _, shapes = jax.eval_shape(arms.update, *update_args)
+            diagnostics = {k: jnp.full(v.shape, jnp.nan, dtype) for k, v in info_dict(shapes).items()}
         carry = RunCarry(
             state, carry.counts.at[arm].add(1), carry.reward_sums.at[arm].add(reward), carry.label_counts.at[arm, outcome].add(1)
         )
         return carry, StepRecord(arm, outcome, reward, info, diagnostics)
 
     return step
+
+
+def initial_state_keys(key: jax.Array, n_runs: int) -> jax.Array:
+    """The keys of each run's initial belief state: a stream apart from the steps' ``fold_in(run_key, t)``.
+
+    The same for every policy of an experiment (common random numbers), so NUTS's
+    stand-in prior draws and a general model's ``eps`` match across policies.
+    """
+    return jax.random.split(jax.random.fold_in(key, _INIT_STREAM), n_runs)
+
+
+#: The ``fold_in`` tag of the initial states' keys (the steps' keys are folded from the run keys instead).
+_INIT_STREAM = 0x5EED
 
 
 def simulate_policy(
@@ -227,9 +243,8 @@ def simulate_policy(
         return jax.vmap(one_run)(carry, run_keys, chunk_draws)
 
     advance = jax.jit(advance, donate_argnums=0)
-    init_state = arms.init()
     carry = RunCarry(
-        jax.tree.map(lambda a: jnp.broadcast_to(a, (n_runs,) + jnp.shape(a)), init_state),
+        jax.vmap(arms.init)(initial_state_keys(key, n_runs)),
         jnp.zeros((n_runs, n_arms), jnp.int32),
         jnp.zeros((n_runs, n_arms), dtype),
         jnp.zeros((n_runs, n_arms, n_labels), jnp.int32),
@@ -268,6 +283,7 @@ def simulate_policy(
     return PolicyResult(out.choice, out.outcome, out.reward, out.info, compile_s, total - compile_s, out.diagnostics)
 
 
+@with_precision
 def run_experiment(
     instance: BanditInstance,
     policies: dict,
@@ -276,6 +292,7 @@ def run_experiment(
     config: ExperimentConfig,
     *,
     progress: bool = True,
+    precision: str = "float64",
 ):
     """Run every policy on the same environment draws.
 
@@ -288,6 +305,8 @@ def run_experiment(
     config : ExperimentConfig
     progress : bool
         Show a progress bar (steps x policies).
+    precision : {"float64", "float32"}
+        The floating type of the whole run (:func:`models.computing_in`).
 
     Returns
     -------

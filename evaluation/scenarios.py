@@ -240,7 +240,7 @@ def load_scenario(path) -> Scenario:
             validate_preference(vector)
         except ValueError as err:
             raise ValueError(f"{path}: preference.vectors[{i}]: {err}") from None
-    from inference.backend import check_backend
+    from inference.backends import check_backend
     from models import get_model
 
     try:

@@ -116,7 +116,7 @@ def check_cell(cell: dict, where: str = "sweep") -> None:
     from bandits.environment import check_mode
     from bandits.policies import make_policy
     from evaluation.scenarios import get_scenario
-    from inference.backend import check_backend
+    from inference.backends import check_backend
     from inference.validation import check_count, check_seed
 
     try:  # the values too, before any cell runs
@@ -150,6 +150,7 @@ def cell_hash(cell: dict) -> str:
 
 
 def cell_path(out_dir, cell: dict) -> Path:
+    """The netCDF file of ``cell`` in ``out_dir``: named by the hash of its configuration (:func:`cell_hash`)."""
     return Path(out_dir) / f"cell-{cell_hash(cell)}.nc"
 
 

@@ -59,8 +59,8 @@ def grid_settings(grid: dict) -> list[tuple[str, str, dict]]:
     return settings
 
 
-def run_trials(trials: dict, *, instance=None, n_runs: int | None = None, progress: bool = True) -> xr.Dataset:
-    """Run every setting on every scenario; final regret per (scenario, setting, run).
+def run_trials(trials: dict, *, instance=None, n_runs: int | None = None, progress: bool = True, precision: str = "float64") -> xr.Dataset:
+    """Run every setting on every scenario; final regret per (scenario, setting, run), computed at ``precision``.
 
     Returns
     -------
@@ -81,7 +81,7 @@ def run_trials(trials: dict, *, instance=None, n_runs: int | None = None, progre
     for scenario in trials["scenarios"]:
         spec = get_scenario(scenario)
         policies = {label: make_policy(policy, **hyper) for label, policy, hyper in settings}
-        ds = run_scenario(spec, policies=policies, n_runs=n_runs, instance=instance, progress=progress)
+        ds = run_scenario(spec, policies=policies, n_runs=n_runs, instance=instance, progress=progress, precision=precision)
         finals.append(ds[REGRET].isel(step=-1).values)
         paper.append([all(spec.policies.get(p, {}).get(k) == v for k, v in h.items()) for _, p, h in settings])
     final = np.stack(finals)  # (scenario, setting, run)

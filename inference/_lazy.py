@@ -2,9 +2,8 @@
 
 ``import bandits`` (or ``evaluation``, ``inference``) then costs nothing: JAX,
 NumPyro and the models are imported when a name is first used, so the CLI
-builds its parser and answers ``--help`` without them. The first use also
-imports :mod:`models`, which sets float64 as the default, as the eager
-imports did.
+builds its parser and answers ``--help`` without them. No import changes a
+JAX setting: precision is an argument of the entry points (:mod:`models.precision`).
 """
 
 import importlib
@@ -18,7 +17,6 @@ def lazy_exports(package: str, exports: dict[str, str]):
         module = exports.get(name)
         if module is None:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
-        importlib.import_module("models")  # float64 by default (models._config), before any array is made
         value = getattr(importlib.import_module(module), name)
         setattr(sys.modules[package], name, value)
         return value

@@ -1,6 +1,6 @@
 r"""The beliefs of all K arms under one model and one back-end: what the runner and the Agent hold.
 
-:func:`arm_beliefs` lifts a back-end (:mod:`inference.backend`) to the whole
+:func:`arm_beliefs` lifts a back-end (:mod:`inference.backends`) to the whole
 bandit. For a model with one parameter per arm, the state is the back-end's
 per-arm state stacked over K (``vmap`` of ``init``; ``update`` acts on the
 chosen arm's slice). For a pooled model (:mod:`models.hierarchical_softmax`)
@@ -13,9 +13,10 @@ the state is one joint state whose history carries each row's arm.
   predictive applies;
 - any other model: draws of each arm's parameter, ``param = arm_params(T(u))``
   with ``u`` the back-end's unconstrained latent draws (NUTS) or ``S`` draws
-  of its Gaussian, ``u = mu + L eps`` with fixed ``eps`` (common random
-  numbers across arms and steps), and ``T`` the bijection to the sites'
-  supports. A softmax-layout parameter gives a
+  of its Gaussian, ``u = mu + L eps`` with ``eps`` drawn once per arm by
+  ``init`` from its key and kept in the state (common random numbers across
+  steps and, as the runner gives every policy the same keys, across
+  policies), and ``T`` the bijection to the sites' supports. A softmax-layout parameter gives a
   :class:`~inference.belief.SampleBelief`, any other a
   :class:`~inference.belief.LatentBelief` with the model's logits.
 """
@@ -27,8 +28,19 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from inference.backend import Backend, batch_backend, check_backend, get_backend, model_hyperparameters
+from inference.backends import Backend, backend_spec, build_backend
 from inference.belief import GaussianBelief, LatentBelief, SampleBelief, is_draws, prior_belief
+from models import get_model
+
+
+class LatentDrawsState(NamedTuple):
+    """The state of a general model under a batch back-end: the back-end's state and its fixed normal draws ``eps``.
+
+    ``eps`` is (K, S, D) for a per-arm model (every leaf of the state leads with the arm axis) and (S, D) for a pooled one.
+    """
+
+    backend: Any
+    eps: Array
 
 
 class ArmBeliefs(NamedTuple):
@@ -36,20 +48,21 @@ class ArmBeliefs(NamedTuple):
 
     Attributes
     ----------
-    init : ``() -> state``, the prior of every arm.
-    update : ``(key, state, arm, context, outcome) -> state``; ``outcome`` as the program sees it.
+    init : ``key -> state``, the prior of every arm (the key seeds whatever the
+        back-end draws at the start: NUTS's stand-in prior draws, the low-rank
+        guide's first factor, a general model's ``eps``).
+    update : ``(key, state, arm, context, outcome) -> (state, info)``; ``outcome``
+        as the program sees it, ``info`` the back-end's NamedTuple about this update.
     beliefs : ``state -> belief`` stacked over K.
-    diagnostics : ``(state, arm) -> dict`` of scalars about the last update of ``arm``.
     model : the :class:`~models.contract.ArmModel`.
     n_outcomes : outcomes the program sees (2 for a binary model).
     capacity : longest history (of one arm, or of all arms when pooled); ``None`` for the online back-end.
     pooled : whether one state covers all arms.
     """
 
-    init: Callable[[], Any]
+    init: Callable[[Array], Any]
     update: Callable
     beliefs: Callable
-    diagnostics: Callable
     model: Any
     n_outcomes: int
     capacity: int | None
@@ -82,7 +95,7 @@ def arm_beliefs(
     Parameters
     ----------
     backend : str
-        A name of :data:`inference.backend.BACKENDS`.
+        A name of :data:`inference.backends.BACKENDS`.
     n_arms, n_features, n_labels : int
         K, C and the number of labels F of the instance.
     capacity : int, optional
@@ -105,37 +118,41 @@ def arm_beliefs(
         For an unknown back-end or model, a missing capacity, or the online
         back-end with a model that has no online update.
     """
-    from models import get_model
-
-    check_backend(backend)
-    model = get_model(model)
+    spec = backend_spec(
+        backend,
+        model=model,
+        n_features=n_features,
+        n_outcomes=get_model(model).n_model_outcomes(n_labels),
+        capacity=capacity,
+        prior_mean=prior_mean,
+        prior_var=prior_var,
+        n_arms=n_arms,
+        model_options=model_options,
+        dtype=dtype,
+    )
+    base = build_backend(backend, spec, **options)
+    model, n_out = spec.model, spec.n_outcomes
     dtype = dtype or jnp.result_type(float)
-    n_out = model.n_model_outcomes(n_labels)
-    hyper = model_hyperparameters(model, prior_mean, prior_var, model_options)
-    if backend == "laplace":
-        online = get_backend("laplace", model=model, prior_mean=prior_mean, prior_var=prior_var, model_options=model_options, **options)
+    if spec.flat is None:  # an online back-end: the exact Gaussian belief of every arm
         prior = prior_belief(n_features, n_out, prior_mean=prior_mean, prior_var=prior_var, n_arms=n_arms, dtype=dtype)
-        return _per_arm(online, prior, model, n_out, None, lambda b: b)
-    if capacity is None:
-        raise ValueError(f"back-end {backend!r} needs capacity, the longest history of one arm")
-    from inference.model_density import flat_model
-
-    flat = flat_model(model, n_features, n_out, n_arms=n_arms if model.pooled else None, dtype=dtype, **hyper)
-    prior, to_belief = starting_belief(flat, model, n_features, hyper, belief_draws, dtype)
-    base = batch_backend(backend, flat, capacity, n_features, **options)
+        return _per_arm(base, prior, model, n_out, None)
+    prior, to_belief = starting_belief(spec.flat, model, n_features, spec.hyperparameters, dtype)
     if not model.pooled:
         stacked = jax.tree.map(lambda a: jnp.broadcast_to(a, (n_arms,) + a.shape), prior)
-        return _per_arm(base, stacked, model, n_out, int(capacity), jax.vmap(to_belief))
-    return _joint(base, prior, model, n_out, int(capacity), to_belief)
+        arms = _per_arm(base, stacked, model, n_out, int(capacity))
+        to_belief, eps_shape = to_belief and jax.vmap(to_belief), (n_arms, belief_draws, spec.flat.dim)
+    else:
+        arms, eps_shape = _joint(base, prior, model, n_out, int(capacity)), (belief_draws, spec.flat.dim)
+    return arms if to_belief is None else with_latent_draws(arms, to_belief, eps_shape, dtype)
 
 
-def starting_belief(flat, model, n_features: int, hyperparameters: dict, n_draws: int, dtype):
+def starting_belief(flat, model, n_features: int, hyperparameters: dict, dtype):
     """``(prior, to_belief)`` of a batch back-end over ``flat``.
 
-    The softmax arm: its exact Gaussian prior over theta, and the back-end's
-    belief as the arm's. Any other model: the moment-matched prior in the
-    unconstrained space (:func:`inference.model_density.moment_prior`), and
-    :func:`param_belief`.
+    A model with the ``gaussian_prior`` flag: its exact Gaussian prior over
+    theta, and ``None`` (the back-end's belief is the arm's). Any other model:
+    the moment-matched prior in the unconstrained space
+    (:func:`inference.model_density.moment_prior`), and :func:`param_belief`.
     """
     from inference.model_density import moment_prior
 
@@ -144,15 +161,14 @@ def starting_belief(flat, model, n_features: int, hyperparameters: dict, n_draws
         prior = prior_belief(
             n_features, n_out, prior_mean=hyperparameters["prior_mean"], prior_var=hyperparameters["prior_var"], dtype=dtype
         )
-        return prior, lambda b: b
-    return moment_prior(flat, n_features, dtype=dtype), param_belief(flat, model, n_draws, dtype)
+        return prior, None
+    return moment_prior(flat, n_features, dtype=dtype), param_belief(flat, model)
 
 
-def param_belief(flat, model, n_draws: int, dtype) -> Callable:
-    """``belief over the unconstrained latent -> belief over each arm's parameter`` (see module docstring)."""
-    eps = jax.random.normal(jax.random.PRNGKey(0), (n_draws, flat.dim), dtype)
+def param_belief(flat, model) -> Callable:
+    """``(belief over the unconstrained latent, eps) -> belief over each arm's parameter`` (see module docstring)."""
 
-    def convert(belief):
+    def convert(belief, eps):
         if is_draws(belief):
             latent = belief.draws
         else:
@@ -165,35 +181,47 @@ def param_belief(flat, model, n_draws: int, dtype) -> Callable:
     return convert
 
 
-def _per_arm(base: Backend, prior, model, n_out: int, capacity, to_belief) -> ArmBeliefs:
-    def init():
-        return jax.vmap(base.init)(prior)
+def _per_arm(base: Backend, prior, model, n_out: int, capacity) -> ArmBeliefs:
+    n_arms = jax.tree.leaves(prior)[0].shape[0]
+
+    def init(key):
+        return jax.vmap(base.init)(jax.random.split(key, n_arms), prior)
 
     def update(key, state, arm, context, outcome):
-        new = base.update(key, jax.tree.map(lambda a: a[arm], state), context, outcome)
-        return jax.tree.map(lambda a, b: a.at[arm].set(b), state, new)
+        new, info = base.update(key, jax.tree.map(lambda a: a[arm], state), context, outcome)
+        return jax.tree.map(lambda a, b: a.at[arm].set(b), state, new), info
 
     def beliefs(state):
-        return to_belief(jax.vmap(base.belief)(state))
+        return jax.vmap(base.belief)(state)
 
-    def diagnostics(state, arm):
-        return base.diagnostics(jax.tree.map(lambda a: a[arm], state))
-
-    return ArmBeliefs(init, update, beliefs, diagnostics, model, n_out, capacity, False)
+    return ArmBeliefs(init, update, beliefs, model, n_out, capacity, False)
 
 
-def _joint(base: Backend, prior: GaussianBelief, model, n_out: int, capacity, to_belief) -> ArmBeliefs:
-    def init():
-        return base.init(prior)
+def _joint(base: Backend, prior: GaussianBelief, model, n_out: int, capacity) -> ArmBeliefs:
+    def init(key):
+        return base.init(key, prior)
 
     def update(key, state, arm, context, outcome):
         return base.update(key, state, context, outcome, jnp.asarray(arm, jnp.int32))
 
     def beliefs(state):
-        return to_belief(base.belief(state))
+        return base.belief(state)
 
-    def diagnostics(state, arm: Array):
-        del arm
-        return base.diagnostics(state)
+    return ArmBeliefs(init, update, beliefs, model, n_out, capacity, True)
 
-    return ArmBeliefs(init, update, beliefs, diagnostics, model, n_out, capacity, True)
+
+def with_latent_draws(arms: ArmBeliefs, to_belief: Callable, shape: tuple[int, ...], dtype) -> ArmBeliefs:
+    """``arms`` whose state also holds ``eps`` (drawn by ``init``) and whose beliefs are ``to_belief(belief, eps)``."""
+
+    def init(key):
+        key_backend, key_eps = jax.random.split(key)
+        return LatentDrawsState(arms.init(key_backend), jax.random.normal(key_eps, shape, dtype))
+
+    def update(key, state, arm, context, outcome):
+        new, info = arms.update(key, state.backend, arm, context, outcome)
+        return state._replace(backend=new), info
+
+    def beliefs(state):
+        return to_belief(arms.beliefs(state.backend), state.eps)
+
+    return arms._replace(init=init, update=update, beliefs=beliefs)

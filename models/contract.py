@@ -38,7 +38,7 @@ The facts
     (a log-concave likelihood with a Gaussian prior): the batch Laplace back-end
     then uses plain Newton steps, otherwise steps with a modified Cholesky
     factor of the Hessian shifted to be positive definite
-    (:func:`inference.laplace_batch.modified_cholesky`).
+    (:func:`inference.backends.batch_laplace.modified_cholesky`).
 ``gaussian_prior``
     ``True`` for the paper's arm: an independent Gaussian prior
     ``N(prior_mean 1, prior_var I)`` over one arm's flat ``Theta``. The exact

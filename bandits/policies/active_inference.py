@@ -4,14 +4,14 @@ The paper's eqs. 7-8, with ``G`` the expected free energy of each arm at its
 context (:func:`bandits.efe.expected_free_energy`); ``gamma`` is the precision.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import jax
 import jax.numpy as jnp
 
 from bandits.efe import METHODS, all_arms_efe
 from bandits.policies.base import DecisionView, PolicyInfo, sample_arm, traced_hyperparameters
-from inference.outcome_integrals import get_integrals
+from inference.outcome_integrals import OutcomeIntegrals, approximation_options, get_integrals
 
 
 @traced_hyperparameters("gamma")
@@ -28,12 +28,20 @@ class ActiveInference:
         (the paper's), ``mc``, ``unscented``, ``probit``, ``laplace-bridge``.
     n_samples : int
         Logit draws per arm when ``method="mc"`` (a sample belief uses its own draws).
+
+    Attributes
+    ----------
+    integrals : OutcomeIntegrals
+        The approximation, built once from ``method`` (and ``n_samples`` where
+        it takes it) when the policy is made; ``select`` only calls it.
     """
 
     gamma: float = 30.0
     method: str = "laplace"
     n_samples: int = 1024
+    integrals: OutcomeIntegrals = field(init=False, repr=False, compare=False)
     uses_belief = True
+    uses_truth = False
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -42,10 +50,12 @@ class ActiveInference:
             raise ValueError(f"gamma must be positive, got {self.gamma}")
         if self.n_samples <= 0:
             raise ValueError(f"n_samples must be positive, got {self.n_samples}")
+        options = {"n_samples": self.n_samples} if "n_samples" in approximation_options(self.method) else {}
+        object.__setattr__(self, "integrals", get_integrals(self.method, **options))
 
     def select(self, key, view: DecisionView):
+        """Sample an arm from ``softmax(-gamma G)``, ``G`` the EFE of every arm under :attr:`integrals`; info holds G, risk, ambiguity."""
         key_efe, key_arm = jax.random.split(key)
-        integrals = get_integrals(self.method, n_samples=self.n_samples)
-        efe = all_arms_efe(integrals, key_efe, view.belief, view.contexts, jnp.log(view.preference))
+        efe = all_arms_efe(self.integrals, key_efe, view.belief, view.contexts, jnp.log(view.preference))
         probs = jax.nn.softmax(-self.gamma * efe.G)
         return sample_arm(key_arm, probs), PolicyInfo(probs, efe.G, efe.risk, efe.ambiguity)

@@ -9,6 +9,11 @@ the :class:`~bandits.agent.Agent` build the view with one function,
 Every policy returns the same :class:`PolicyInfo` structure so that results of
 all policies stack; fields a policy does not compute are NaN.
 
+Two class attributes say what a policy needs: ``uses_belief`` (the runner
+updates the beliefs only for a policy that reads them) and ``uses_truth``
+(the policy reads ``view.true_psi``, known only in simulation, so an
+:class:`~bandits.agent.Agent` refuses it); :class:`Policy` states the contract.
+
 A policy is a pytree (:func:`traced_hyperparameters`): its numeric
 hyperparameters (epsilon, tau, c, gamma) are leaves, traced when the runner
 passes the policy into its compiled loop, and its other fields (an EFE
@@ -17,7 +22,7 @@ hyperparameter therefore reuses one compilation.
 """
 
 import dataclasses
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -25,6 +30,22 @@ from jax import Array
 
 from inference.predictive import sample_outcome_probs
 from models import code_label_counts, code_preference
+
+
+class Policy(Protocol):
+    """What the runner and the Agent need of a policy (see the module docstring)."""
+
+    uses_belief: ClassVar[bool]
+    uses_truth: ClassVar[bool]
+
+    def select(self, key: Array, view: "DecisionView") -> tuple[Array, "PolicyInfo"]:
+        """Choose an arm from ``view``; return it and the step's :class:`PolicyInfo`."""
+        ...
+
+
+def uses_truth(policy) -> bool:
+    """Whether ``policy`` reads the simulator's ``true_psi`` (``uses_truth``, False when a policy does not say)."""
+    return bool(getattr(policy, "uses_truth", False))
 
 
 def traced_hyperparameters(*names: str):

@@ -53,6 +53,7 @@ class BayesUCB:
             raise ValueError(f"bayes-ucb: n_samples must be at least 2, got {self.n_samples}")
 
     def select(self, key, view: DecisionView):
+        """Choose the arm with the highest posterior quantile of psi_k at level ``1 - 1/(t (log T)^c)`` (ties at random)."""
         key_draw, key_tie = jax.random.split(key)
         level = quantile_level(view.step, view.horizon, self.c)
         probs = argmax_set(upper_quantiles(key_draw, view, level, int(self.n_samples)))

@@ -27,5 +27,6 @@ class Boltzmann:
             raise ValueError(f"tau must be positive, got {self.tau}")
 
     def select(self, key, view: DecisionView):
+        """Sample an arm from ``softmax(mean / tau)`` of each arm's statistic (the ``statistics`` field)."""
         probs = jax.nn.softmax(mean_rewards(view, self.statistics) / self.tau)
         return sample_arm(key, probs), PolicyInfo.without_efe(probs)

@@ -36,6 +36,7 @@ class EpsilonGreedy:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}")
 
     def select(self, key, view: DecisionView):
+        """With probability epsilon a uniform arm, otherwise the best arm by its statistic (ties at random)."""
         n_arms = view.counts.shape[0]
         probs = self.epsilon / n_arms + (1.0 - self.epsilon) * argmax_set(mean_rewards(view, self.statistics))
         return sample_arm(key, probs), PolicyInfo.without_efe(probs)

@@ -98,6 +98,7 @@ class InformationDirectedSampling:
             raise ValueError(f"ids: n_samples must be at least 2, got {self.n_samples}")
 
     def select(self, key, view: DecisionView):
+        """Sample from the IDS distribution over the best pair of arms (least information ratio; module docstring)."""
         key_draw, key_arm = jax.random.split(key)
         terms = ids_terms(target_probability_draws(key_draw, view, int(self.n_samples)))
         probs, _ = ids_distribution(terms.regret, terms.gain)

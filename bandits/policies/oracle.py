@@ -15,7 +15,9 @@ class Oracle:
     """Best-fit optimal selection (needs the simulator's ``true_psi``)."""
 
     uses_belief = False
+    uses_truth = True
 
     def select(self, key, view: DecisionView):
+        """Choose among the arms of highest true psi (``view.true_psi``)."""
         probs = argmax_set(view.true_psi)
         return sample_arm(key, probs), PolicyInfo.without_efe(probs)

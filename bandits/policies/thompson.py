@@ -22,6 +22,7 @@ class ThompsonSampling:
     uses_belief = True
 
     def select(self, key, view: DecisionView):
+        """Draw one outcome distribution per arm from its belief and choose the arm most likely to give the target."""
         key_draw, key_tie = jax.random.split(key)
         keys = jax.random.split(key_draw, view.contexts.shape[0])
         probs = jax.vmap(lambda k, b, x: sample_outcome_probs(k, b, x, 1)[0])(keys, view.belief, view.contexts)

@@ -40,6 +40,7 @@ class UCB:
             raise ValueError(f"c must be non-negative, got {self.c}")
 
     def select(self, key, view: DecisionView):
+        """Choose the arm of highest ``mean + c sqrt(log t / n)`` (an unvisited arm first)."""
         t = jnp.maximum(view.step, 1).astype(view.reward_sums.dtype)
         bonus = self.c * jnp.sqrt(jnp.log(t) / jnp.maximum(view.counts, 1))
         score = jnp.where(view.counts > 0, mean_rewards(view, self.statistics) + bonus, jnp.inf)

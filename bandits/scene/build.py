@@ -25,6 +25,7 @@ import json
 import time
 from importlib import metadata
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import xarray as xr
@@ -37,6 +38,7 @@ from bandits.scene.ground_truth import fit_softmax_regression
 from bandits.scene.labels import cluster_labels, read_cluster_map
 from bandits.scene.pca import fit_pca, scene_blocks
 from bandits.scene.sites import SITE_SHAPE, Site, check_sites, choose_sites, target_classes
+from models import with_precision
 
 
 def select_scene_bands(scene: xr.Dataset, wavelengths=None) -> xr.Dataset:
@@ -55,6 +57,7 @@ def select_scene_bands(scene: xr.Dataset, wavelengths=None) -> xr.Dataset:
     return scene.isel(band=bands)
 
 
+@with_precision
 def build_instance(
     scene: xr.Dataset,
     *,
@@ -72,13 +75,14 @@ def build_instance(
     progress: bool = False,
     targets=(),
     site_rule: str = "targets",
+    precision: str = "float64",
 ) -> xr.Dataset:
     """Run the pipeline (module docstring) and return the instance Dataset.
 
     ``targets`` (class names, such as ``("pyrophyllite", "kaolinite")``) are
     the mission targets that the ``"targets"`` site rule reserves a site for
     first (:func:`bandits.scene.sites.choose_sites`); ``site_rule="entropy"``
-    ignores them.
+    ignores them. The fit runs at ``precision`` (:func:`models.computing_in`).
 
     Raises
     ------
@@ -92,12 +96,7 @@ def build_instance(
     target_index = target_classes(targets, MINERAL_CLASSES)
     t0 = time.perf_counter()
     timings = {}
-    validate_scene(scene)
-    scene = select_scene_bands(scene)
-    valid = valid_pixels(scene)
-    names = [str(n) for n in scene["label_name"].values]
-    cluster_map = read_cluster_map() if cluster_map is None else cluster_map
-    classes = cluster_labels(scene["label"].values, names, cluster_map)
+    scene, valid, classes = scene_classes(scene, cluster_map)
     timings["mask_and_clusters"] = time.perf_counter() - t0
 
     t = time.perf_counter()
@@ -105,23 +104,86 @@ def build_instance(
     timings["pca"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    shape = valid.shape
     rule_text = "given windows"
     if sites is None:
-        rule_text = f"greedy by class entropy, >= {min_valid_fraction:.0%} valid, stride 50"
-        if site_rule == "targets" and target_index:
-            rule_text = f"mission targets first ({', '.join(targets)}: the window holding most of each), then " + rule_text
-        sites = choose_sites(
-            valid,
-            classes,
-            n_sites,
-            size=site_size,
-            min_valid_fraction=min_valid_fraction,
-            targets=target_index,
-            rule=site_rule,
-            class_names=MINERAL_CLASSES,
-        )
-    check_sites(sites, shape, valid, min_valid=min_valid)
+        sites, rule_text = place_sites(valid, classes, n_sites, site_size, min_valid_fraction, targets, target_index, site_rule)
+    check_sites(sites, valid.shape, valid, min_valid=min_valid)
+    pools = site_pools(scene, sites, valid, classes, pca, n_components)
+    timings["sites"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    fit = fit_softmax_regression(
+        np.nan_to_num(pools.contexts),
+        np.maximum(pools.labels, 0),
+        pools.n_pixels,
+        len(MINERAL_CLASSES),
+        n_steps=n_steps,
+        batch_size=batch_size,
+        learning_rate=learning_rate,
+        seed=seed,
+    )
+    timings["softmax_regression"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t0
+
+    pipeline = {
+        "n_components": n_components,
+        "site_size": list(site_size),
+        "min_valid": min_valid,
+        "min_valid_fraction": min_valid_fraction,
+        "site_rule": rule_text,
+        "targets": list(targets),
+        "softmax_regression": {
+            "optimizer": "optax.adam",
+            "learning_rate": learning_rate,
+            "n_steps": n_steps,
+            "batch_size": batch_size,
+            "train_fraction": 0.8,
+            "seed": seed,
+        },
+    }
+    return instance_dataset(scene, sites, pools, fit, pca, pipeline, timings)
+
+
+def scene_classes(scene: xr.Dataset, cluster_map: dict | None):
+    """Steps 1, 2 and 4: the checked scene at the instance's bands, its valid-pixel mask, and each pixel's mineral class (or -1)."""
+    validate_scene(scene)
+    scene = select_scene_bands(scene)
+    valid = valid_pixels(scene)
+    names = [str(n) for n in scene["label_name"].values]
+    cluster_map = read_cluster_map() if cluster_map is None else cluster_map
+    return scene, valid, cluster_labels(scene["label"].values, names, cluster_map)
+
+
+def place_sites(valid, classes, n_sites: int, site_size, min_valid_fraction: float, targets, target_index, site_rule: str):
+    """Step 5: the site windows by the site rule (:func:`bandits.scene.sites.choose_sites`) and the rule in words."""
+    rule_text = f"greedy by class entropy, >= {min_valid_fraction:.0%} valid, stride 50"
+    if site_rule == "targets" and target_index:
+        rule_text = f"mission targets first ({', '.join(targets)}: the window holding most of each), then " + rule_text
+    sites = choose_sites(
+        valid,
+        classes,
+        n_sites,
+        size=site_size,
+        min_valid_fraction=min_valid_fraction,
+        targets=target_index,
+        rule=site_rule,
+        class_names=MINERAL_CLASSES,
+    )
+    return sites, rule_text
+
+
+class SitePools(NamedTuple):
+    """Step 6's output: each site's valid pixels, padded to the largest site (NaN contexts, label -1, coordinates -1)."""
+
+    contexts: np.ndarray  # (K, P, C) PCA scores
+    labels: np.ndarray  # (K, P) class index
+    n_pixels: np.ndarray  # (K,)
+    pixel_y: np.ndarray  # (K, P)
+    pixel_x: np.ndarray  # (K, P)
+
+
+def site_pools(scene: xr.Dataset, sites, valid, classes, pca, n_components: int) -> SitePools:
+    """Step 6: the PCA scores, classes and scene coordinates of every valid pixel of each site."""
     pools, labels, coords = [], [], []
     for site in sites:
         rows, cols = site.slices()
@@ -141,44 +203,20 @@ def build_instance(
         contexts[k, : len(pool)] = pool
         label_arr[k, : len(pool)] = lab
         pixel_y[k, : len(pool)], pixel_x[k, : len(pool)] = yy, xx
-    timings["sites"] = time.perf_counter() - t
+    return SitePools(contexts, label_arr, n_pixels, pixel_y, pixel_x)
 
-    t = time.perf_counter()
-    fit = fit_softmax_regression(
-        np.nan_to_num(contexts),
-        np.maximum(label_arr, 0),
-        n_pixels,
-        len(MINERAL_CLASSES),
-        n_steps=n_steps,
-        batch_size=batch_size,
-        learning_rate=learning_rate,
-        seed=seed,
-    )
-    timings["softmax_regression"] = time.perf_counter() - t
-    timings["total"] = time.perf_counter() - t0
 
+def instance_dataset(scene: xr.Dataset, sites, pools: SitePools, fit, pca, pipeline: dict, timings: dict) -> xr.Dataset:
+    """The result: the instance Dataset (instance format) with its provenance (the scene's attributes, the pipeline, timings, versions)."""
+    n_components = pools.contexts.shape[-1]
     features = [f"pc{i + 1}" for i in range(n_components)]
     provenance = {
         "scene": {k: v for k, v in scene.attrs.items()},
-        "pipeline": {
-            "n_components": n_components,
-            "site_size": list(site_size),
-            "min_valid": min_valid,
-            "min_valid_fraction": min_valid_fraction,
-            "site_rule": rule_text,
-            "targets": list(targets),
-            "softmax_regression": {
-                "optimizer": "optax.adam",
-                "learning_rate": learning_rate,
-                "n_steps": n_steps,
-                "batch_size": batch_size,
-                "train_fraction": 0.8,
-                "seed": seed,
-            },
-        },
+        "pipeline": pipeline,
         "timings_seconds": {k: round(v, 3) for k, v in timings.items()},
         "versions": {p: metadata.version(p) for p in ("aif-cmab", "jax", "optax", "xarray", "spectral")},
     }
+    contexts, label_arr, n_pixels, pixel_y, pixel_x = pools
     return xr.Dataset(
         {
             "theta": (("arm", "coef", "outcome"), fit.theta, {"long_name": "best-fit softmax parameters Theta*_k"}),

@@ -20,7 +20,6 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-import models  # noqa: F401  (enables float64)
 from models.layout import augment
 
 

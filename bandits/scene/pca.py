@@ -42,6 +42,7 @@ class PCAModel(NamedTuple):
 
     @property
     def n_components(self) -> int:
+        """The number of components kept."""
         return int(self.components.shape[0])
 
     def transform(self, spectra) -> np.ndarray:

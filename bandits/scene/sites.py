@@ -37,9 +37,11 @@ class Site(NamedTuple):
     width: int = SITE_SHAPE[1]
 
     def slices(self) -> tuple[slice, slice]:
+        """``(rows, cols)`` slices of the window in the scene."""
         return slice(self.y0, self.y0 + self.height), slice(self.x0, self.x0 + self.width)
 
     def overlaps(self, other: "Site") -> bool:
+        """Whether this window and ``other`` share a pixel."""
         return not (
             self.y0 + self.height <= other.y0
             or other.y0 + other.height <= self.y0

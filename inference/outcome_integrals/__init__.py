@@ -30,43 +30,45 @@ APPROXIMATIONS = {
 }
 
 
+def approximation_options(name: str) -> tuple[str, ...]:
+    """The options the approximation ``name`` takes (``n_samples`` for ``mc``, ``kappa`` for ``unscented``)."""
+    _check_name(name)
+    return tuple(inspect.signature(APPROXIMATIONS[name]).parameters)
+
+
 def get_integrals(name: str, **options) -> OutcomeIntegrals:
     """Build the approximation called ``name``.
-
-    An option of another approximation (``n_samples`` given to ``laplace``)
-    is ignored, so one call site can serve every approximation; an option no
-    approximation has (a typo such as ``n_sample``) is an error.
 
     Parameters
     ----------
     name : str
         One of :data:`APPROXIMATIONS`.
     **options
-        ``n_samples`` (for ``mc``), ``kappa`` (for ``unscented``).
+        Options of that approximation (:func:`approximation_options`):
+        ``n_samples`` (``mc``), ``kappa`` (``unscented``); the others take none.
 
     Raises
     ------
     ValueError
-        For an unknown name (the message lists the known ones), an option no
-        approximation has, or a bad option value.
+        For an unknown name (the message lists the known ones), an option the
+        approximation does not take, or a bad option value.
     """
+    accepted = approximation_options(name)
+    unknown = sorted(set(options) - set(accepted))
+    if unknown:
+        raise ValueError(f"unknown option(s) {', '.join(unknown)} for EFE approximation {name!r}; it takes {', '.join(accepted) or 'none'}")
+    return APPROXIMATIONS[name](**options)
+
+
+def _check_name(name: str) -> None:
     if name not in APPROXIMATIONS:
         raise ValueError(f"unknown EFE approximation {name!r}; choose one of {', '.join(APPROXIMATIONS)}")
-    known = {p for f in APPROXIMATIONS.values() for p in inspect.signature(f).parameters}
-    unknown = sorted(set(options) - known)
-    if unknown:
-        raise ValueError(
-            f"unknown option(s) {', '.join(unknown)} for EFE approximation {name!r}; "
-            f"the approximations take {', '.join(sorted(known)) or 'none'}"
-        )
-    factory = APPROXIMATIONS[name]
-    accepted = inspect.signature(factory).parameters
-    return factory(**{k: v for k, v in options.items() if k in accepted})
 
 
 __all__ = [
     "APPROXIMATIONS",
     "OutcomeIntegrals",
+    "approximation_options",
     "OutcomeMoments",
     "dirichlet_alpha",
     "entropy",

@@ -97,7 +97,7 @@ def test_run_then_plot(tmp_path, capsys):
         (["run", "--backend-option", "num_samples"], "KEY=VALUE"),
         (
             ["run", "--backend", "nuts", "--backend-option", "steps=3", "--instance", "gaussian", "--runs", "1", "--steps", "2"],
-            "bad option for back-end 'nuts'",
+            "bad option(s) steps for back-end 'nuts'; it takes num_warmup",
         ),
         (["analyze-efe", "--backends", "hmc"], "unknown back-end 'hmc'"),
         (["analyze-efe", "--state-steps", "a,b"], "--state-steps must be comma-separated integers"),

@@ -115,9 +115,9 @@ def test_batch_refit_equals_the_sequential_batch_laplace(small):
     s, k = 1, int(np.argmax(np.asarray(states.histories.count[1])))
     n = int(states.histories.count[s, k])
     backend = get_backend("laplace-batch", n_features=small.n_features, n_outcomes=small.n_outcomes, capacity=8)
-    state = backend.init(prior)
+    state = backend.init(None, prior)
     for i in range(n):
-        state = backend.update(None, state, states.histories.contexts[s, k, i], states.histories.outcomes[s, k, i])
+        state, _ = backend.update(None, state, states.histories.contexts[s, k, i], states.histories.outcomes[s, k, i])
     np.testing.assert_allclose(beliefs.mean[s, k], state.mean, atol=1e-8)
     np.testing.assert_allclose(beliefs.cov[s, k], state.cov, atol=1e-8)
 

@@ -219,8 +219,8 @@ def _saved_agent(tmp_path):
         (lambda ds: ds.drop_vars("state.cov"), "the saved state \\(state.mean\\) is not the state of model softmax_arm"),
         (lambda ds: ds.rename({"state.cov": "state.covariance"}), "state.covariance, state.mean\\) is not the state"),
         (
-            lambda ds: ds.assign_attrs(aif_cmab_format="agent/1"),
-            "agent format 1, written by an older aif-cmab; this aif-cmab reads agent format 2",
+            lambda ds: ds.assign_attrs(aif_cmab_format="agent/2"),
+            "agent format 2, written by an older aif-cmab; this aif-cmab reads agent format 3",
         ),
         (lambda ds: ds.assign_attrs(aif_cmab_format="agent/7"), "agent format 7, written by another aif-cmab"),
         (lambda ds: ds.assign_attrs(aif_cmab_format="results/1"), "is marked as a results file \\(results/1\\), not agent"),
@@ -363,6 +363,7 @@ def test_experiment_config_refuses_non_integers(field, value, message):
 
 def test_cli_ctrl_c_and_bugs_are_one_line(tmp_path, monkeypatch, capsys):
     from evaluation import cli
+    from evaluation.cli import list_models
 
     monkeypatch.setenv("AIF_CMAB_CACHE", str(tmp_path))
 
@@ -372,11 +373,11 @@ def test_cli_ctrl_c_and_bugs_are_one_line(tmp_path, monkeypatch, capsys):
     def buggy(args):
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr(cli, "_models", interrupted)
+    monkeypatch.setattr(list_models, "handle", interrupted)
     assert cli.main(["models"]) == 130
     err = capsys.readouterr().err
     assert err.strip() == "aif-cmab models: interrupted; finished files are kept, no partial file is left"
-    monkeypatch.setattr(cli, "_models", buggy)
+    monkeypatch.setattr(list_models, "handle", buggy)
     assert cli.main(["models"]) == 3
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "internal error ZeroDivisionError: a bug; traceback in" in err

@@ -3,6 +3,7 @@
 import json
 
 import arviz
+import jax
 import numpy as np
 import pytest
 import xarray as xr
@@ -162,30 +163,28 @@ def test_bad_experiment_settings(small, tmp_path):
 
 @pytest.mark.slow
 def test_float32_experiment_runs_end_to_end(tmp_path):
-    """With JAX_ENABLE_X64=0 the whole loop runs in float32 (as on a GPU) and gives finite results."""
-    import os
-    import subprocess
-    import sys
-
-    script = (
-        "from bandits import synthetic_instance\n"
-        "from evaluation import run_scenario, write_netcdf\n"
-        "ds = run_scenario('stationary', policies='aif,ts,oracle', n_runs=3, n_steps=12,"
-        " instance=synthetic_instance(1, n_arms=3, n_features=2, n_pixels=30), progress=False)\n"
-        f"write_netcdf(ds, {str(tmp_path / 'f32.nc')!r})\n"
-        "ds = run_scenario('stationary', policies='aif', n_runs=2, n_steps=4, backend='nuts', efe='unscented',"
-        " backend_options={'num_warmup': 5, 'num_samples': 10},"
-        " instance=synthetic_instance(1, n_arms=3, n_features=2, n_pixels=30), progress=False)\n"
-        f"write_netcdf(ds, {str(tmp_path / 'f32_nuts.nc')!r})\n"
+    """precision="float32": the whole loop runs in float32 (as on a GPU), in this float64 session, and gives finite results."""
+    instance = synthetic_instance(1, n_arms=3, n_features=2, n_pixels=30)
+    ds = run_scenario("stationary", policies="aif,ts,oracle", n_runs=3, n_steps=12, instance=instance, progress=False, precision="float32")
+    write_netcdf(ds, tmp_path / "f32.nc")
+    nuts = run_scenario(
+        "stationary",
+        policies="aif",
+        n_runs=2,
+        n_steps=4,
+        backend="nuts",
+        efe="unscented",
+        backend_options={"num_warmup": 5, "num_samples": 10},
+        instance=instance,
+        progress=False,
+        precision="float32",
     )
-    env = dict(os.environ, JAX_ENABLE_X64="0")
-    subprocess.run([sys.executable, "-c", script], check=True, env=env, timeout=300)
     ds = xr.open_dataset(tmp_path / "f32.nc")
     assert ds["psi"].dtype == np.float32
     assert np.all(np.isfinite(ds["efe"].sel(policy="aif")))
     assert np.all(ds["regret"].values >= 0)
-    nuts = xr.open_dataset(tmp_path / "f32_nuts.nc")
     assert nuts["psi"].dtype == np.float32 and np.all(np.isfinite(nuts["efe"].values))
+    assert jax.config.jax_enable_x64  # the session's setting is back
 
 
 @pytest.mark.slow

@@ -9,12 +9,12 @@ import numpy as np
 import optax
 import pytest
 
+import inference.backends as registry
 from bandits import make_policy, synthetic_instance
 from evaluation import ExperimentConfig, run_experiment
 from evaluation.scenarios import get_scenario
-from inference import backend as registry
-from inference.backend import BackendEntry, batch_backends, get_backend
-from inference.backend_base import Backend
+from inference.backends import BackendEntry, batch_backends, get_backend
+from inference.backends.base import Backend, NoInfo, history_sizes
 from inference.belief import SampleBelief
 from inference.history import History, append, empty_history
 
@@ -24,10 +24,12 @@ class MapState(NamedTuple):
     theta: jax.Array
 
 
-def map_point(flat, capacity, n_features, *, num_steps=3000, learning_rate=0.05):
+def map_point(spec, *, num_steps=3000, learning_rate=0.05):
     """A point mass at the MAP of the arm's whole history, found by Adam with a decaying rate (independently of laplace-batch's Newton)."""
+    flat, capacity, n_features = history_sizes(spec, "map")
 
-    def init(prior):
+    def init(key, prior):
+        del key
         return MapState(empty_history(capacity, n_features, prior.mean.dtype, pooled=flat.pooled), prior.mean)
 
     def update(key, state, context, outcome, arm=None):
@@ -42,7 +44,7 @@ def map_point(flat, capacity, n_features, *, num_steps=3000, learning_rate=0.05)
             return (optax.apply_updates(theta, updates), opt), None
 
         (theta, _), _ = jax.lax.scan(step, (state.theta, optimizer.init(state.theta)), None, length=num_steps)
-        return MapState(history, theta)
+        return MapState(history, theta), NoInfo()
 
     def belief(state):
         return SampleBelief(state.theta[None])
@@ -66,9 +68,9 @@ def test_a_registered_map_backend_finds_the_batch_laplace_mode(with_map_backend)
         backend = get_backend(name, **sizes)
         from inference.belief import prior_belief
 
-        state = backend.init(prior_belief(2, 3))
+        state = backend.init(jax.random.PRNGKey(1), prior_belief(2, 3))
         for x, o in zip(contexts, outcomes):
-            state = jax.jit(backend.update)(jax.random.PRNGKey(0), state, jnp.asarray(x), jnp.asarray(o))
+            state, _ = jax.jit(backend.update)(jax.random.PRNGKey(0), state, jnp.asarray(x), jnp.asarray(o))
         states[name] = backend.belief(state)
     np.testing.assert_allclose(states["map"].draws[0], states["laplace-batch"].mean, atol=1e-5)
 

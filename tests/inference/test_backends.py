@@ -16,10 +16,10 @@ from numpyro.infer.autoguide import AutoLaplaceApproximation
 
 from bandits import Agent
 from inference import get_backend, laplace_update, prior_belief
+from inference.backends.svi import guide_gaussian, prior_params
 from inference.belief import SampleBelief
 from inference.history import append, empty_history
 from inference.model_density import flat_model
-from inference.svi import guide_gaussian, prior_params
 from models import softmax_arm
 
 C, F, N = 2, 3, 25
@@ -65,11 +65,11 @@ def _errors(mean, cov, ref_mean, ref_cov):
 def _run_backend(name, data, **options):
     xs, os_ = data
     backend = get_backend(name, **SIZES, **options)
-    state = backend.init(prior_belief(C, F))
+    state = backend.init(jax.random.PRNGKey(N), prior_belief(C, F))
     update = jax.jit(backend.update)
     for i in range(N):
-        state = update(jax.random.PRNGKey(i), state, xs[i], os_[i])
-    return backend, state
+        state, info = update(jax.random.PRNGKey(i), state, xs[i], os_[i])
+    return backend, state, info
 
 
 def test_reference_nuts_has_converged(reference):
@@ -86,7 +86,7 @@ def test_reference_nuts_has_converged(reference):
 def test_batch_laplace_matches_numpyro_autolaplace(data):
     """The batch Laplace equals NumPyro's AutoLaplaceApproximation (the library's answer) on the same data."""
     xs, os_ = data
-    backend, state = _run_backend("laplace-batch", data)
+    backend, state, info = _run_backend("laplace-batch", data)
     guide = AutoLaplaceApproximation(softmax_arm)
     svi = SVI(softmax_arm, guide, __import__("numpyro").optim.Adam(0.05), Trace_ELBO())
     result = svi.run(jax.random.PRNGKey(0), 4000, xs, os_, n_outcomes=F, progress_bar=False)
@@ -94,14 +94,14 @@ def test_batch_laplace_matches_numpyro_autolaplace(data):
     # AutoLaplace's mode comes from Adam; its Hessian is taken at that point, so compare within Adam's precision.
     np.testing.assert_allclose(state.mean, posterior.mean, atol=2e-3)
     np.testing.assert_allclose(state.cov, posterior.covariance_matrix, rtol=2e-2, atol=2e-3)
-    assert float(state.grad_norm) < 1e-9
+    assert float(info.grad_norm) < 1e-9
 
 
 def test_batch_laplace_after_one_observation_is_the_online_laplace(data):
     """With one observation both compute the same Laplace approximation of the same posterior."""
     xs, os_ = data
     backend = get_backend("laplace-batch", **SIZES)
-    state = backend.update(None, backend.init(prior_belief(C, F)), xs[0], os_[0])
+    state, _ = backend.update(None, backend.init(None, prior_belief(C, F)), xs[0], os_[0])
     online = laplace_update(prior_belief(C, F), xs[0], int(os_[0]))
     np.testing.assert_allclose(state.mean, online.mean, atol=1e-9)
     np.testing.assert_allclose(state.cov, online.cov, atol=1e-9)
@@ -124,7 +124,7 @@ def test_backend_posterior_against_long_nuts(name, data, reference, record_prope
     """Each back-end after the 25 updates of the experiment loop, against the reference posterior."""
     ref_mean, ref_cov, _ = reference
     options = {"num_samples": 400} if name == "nuts" else {}
-    backend, state = _run_backend(name, data, **options)
+    backend, state, _ = _run_backend(name, data, **options)
     belief = backend.belief(state)
     if isinstance(belief, SampleBelief):
         draws = np.asarray(belief.draws)
@@ -144,7 +144,7 @@ def test_batch_laplace_is_closer_to_nuts_than_the_chained_online_laplace(data, r
     ref_mean, ref_cov, _ = reference
     kls = {}
     for name in ("laplace", "laplace-batch"):
-        backend, state = _run_backend(name, data)
+        backend, state, _ = _run_backend(name, data)
         belief = backend.belief(state)
         kls[name] = _errors(belief.mean, belief.cov, ref_mean, ref_cov)[2]
     assert kls["laplace-batch"] < 0.5 * kls["laplace"], kls
@@ -155,14 +155,14 @@ def test_batch_laplace_is_closer_to_nuts_than_the_chained_online_laplace(data, r
 def test_other_guides_fit_and_the_mean_field_one_is_narrower(guide, data, reference):
     """AutoNormal and AutoLowRankMultivariateNormal run from the prior; the mean-field variances come out smaller."""
     ref_mean, ref_cov, _ = reference
-    backend, state = _run_backend("vi", data, guide=guide)
+    backend, state, _ = _run_backend("vi", data, guide=guide)
     belief = backend.belief(state)
     mean_err, _, _ = _errors(belief.mean, belief.cov, ref_mean, ref_cov)
     assert mean_err < 0.3, mean_err
     if guide == "normal":
         assert np.median(np.diag(belief.cov) / np.diag(ref_cov)) < 1.0
     else:  # the low-rank factor grew from its 1 % start: the guide learned correlations
-        start = prior_params("lowrank", flat_model("softmax_arm", C, F), prior_belief(C, F), rank=4)
+        start = prior_params(jax.random.PRNGKey(N), "lowrank", flat_model("softmax_arm", C, F), prior_belief(C, F), rank=4)
         assert np.linalg.norm(state.params["auto_cov_factor"]) > 5 * np.linalg.norm(start["auto_cov_factor"])
 
 
@@ -170,9 +170,8 @@ def test_nuts_divergences_are_recorded_not_raised(data):
     """A step size far too large with no adaptation time gives divergences, counted in the diagnostics."""
     xs, os_ = data
     backend = get_backend("nuts", **SIZES, num_warmup=1, num_samples=20, initial_step_size=50.0, max_tree_depth=2)
-    state = jax.jit(backend.update)(jax.random.PRNGKey(0), backend.init(prior_belief(C, F)), xs[0], os_[0])
-    diag = backend.diagnostics(state)
-    assert float(diag["divergences"]) > 0
+    state, info = jax.jit(backend.update)(jax.random.PRNGKey(0), backend.init(jax.random.PRNGKey(1), prior_belief(C, F)), xs[0], os_[0])
+    assert float(info.divergences) > 0
     assert np.all(np.isfinite(np.asarray(backend.belief(state).draws)))
 
 
@@ -180,7 +179,7 @@ def test_svi_prior_params_reproduce_the_prior():
     prior = prior_belief(C, F)
     flat = flat_model("softmax_arm", C, F)
     for guide in ("multivariate", "normal", "lowrank"):
-        belief = guide_gaussian(guide, flat, prior_params(guide, flat, prior, rank=2))
+        belief = guide_gaussian(guide, flat, prior_params(jax.random.PRNGKey(0), guide, flat, prior, rank=2))
         np.testing.assert_allclose(belief.mean, prior.mean)
         np.testing.assert_allclose(np.diag(belief.cov), np.diag(prior.cov), rtol=1e-12)
         # the low-rank factor starts small but not zero (its gradient vanishes at zero)
@@ -200,12 +199,14 @@ def test_bad_backend_input_is_a_clear_error():
         get_backend("hmc")
     with pytest.raises(ValueError, match="needs n_features, n_outcomes and capacity"):
         get_backend("nuts")
-    with pytest.raises(ValueError, match="bad option for back-end 'vi'"):
+    with pytest.raises(ValueError, match="bad option\\(s\\) step_size for back-end 'vi'; it takes guide, num_steps"):
         get_backend("vi", **SIZES, step_size=0.1)
     with pytest.raises(ValueError, match="unknown guide"):
         get_backend("vi", **SIZES, guide="flow")
-    with pytest.raises(ValueError, match="bad option for back-end 'laplace'"):
+    with pytest.raises(ValueError, match="bad option\\(s\\) num_samples for back-end 'laplace'; it takes none"):
         get_backend("laplace", num_samples=3)
+    with pytest.raises(ValueError, match="model 'dirichlet_arm' has no online update"):
+        get_backend("laplace", model="dirichlet_arm")
 
 
 @pytest.mark.slow

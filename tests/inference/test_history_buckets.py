@@ -15,9 +15,9 @@ from bandits import make_policy, synthetic_instance
 from evaluation import ExperimentConfig, run_experiment, run_scenario
 from evaluation.runner import chunk_length
 from evaluation.scenarios import get_scenario
+from inference.backends.batch_laplace import newton_map
 from inference.belief import prior_belief
 from inference.history import append, bucket_capacity, empty_history, history_length, resize_histories
-from inference.laplace_batch import newton_map
 from inference.model_density import flat_model
 
 pytestmark = pytest.mark.slow  # long runs: make test runs them, make test-fast skips them

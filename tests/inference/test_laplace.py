@@ -14,6 +14,7 @@ from inference import (
     logit_gaussian,
     prior_belief,
 )
+from inference.backends.base import NoInfo
 from models import augment
 
 C, F = 8, 14  # the paper's sizes: D = 126
@@ -117,11 +118,11 @@ def test_float32_runs_and_agrees_with_float64(rng):
 
 def test_backend_contract_jits_and_vmaps(rng):
     backend = get_backend("laplace")
-    state = backend.init(prior_belief(2, 3, n_arms=4))
-    x = jnp.asarray(rng.normal(size=(4, 2)))
     keys = jax.random.split(jax.random.PRNGKey(0), 4)
-    new = jax.jit(jax.vmap(backend.update))(keys, state, x, jnp.asarray([0, 1, 2, 0]))
-    assert jax.tree.structure(new) == jax.tree.structure(state)
+    state = jax.vmap(backend.init)(keys, prior_belief(2, 3, n_arms=4))
+    x = jnp.asarray(rng.normal(size=(4, 2)))
+    new, info = jax.jit(jax.vmap(backend.update))(keys, state, x, jnp.asarray([0, 1, 2, 0]))
+    assert jax.tree.structure(new) == jax.tree.structure(state) and info == NoInfo()
     for k in range(4):
         single = laplace_update(GaussianBelief(state.mean[k], state.cov[k]), x[k], [0, 1, 2, 0][k])
         np.testing.assert_allclose(new.mean[k], single.mean, atol=1e-13)

@@ -86,7 +86,7 @@ def problems():
 @pytest.mark.parametrize("method,n_obs", sorted(BUDGETS))
 def test_approximation_within_its_error_budget(problems, method, n_obs, record_property):
     logits, refs = problems[n_obs]
-    integrals = get_integrals(method, n_samples=1024)
+    integrals = get_integrals(method, **({"n_samples": 1024} if method == "mc" else {}))
     g_err, tv = [], []
     for j, (lg, (q_ref, g_ref)) in enumerate(zip(logits, refs)):
         efe = efe_from_moments(integrals.gaussian(jax.random.PRNGKey(j), lg), jnp.log(PREF))
@@ -151,3 +151,7 @@ def test_bad_options_are_clear_errors():
         get_integrals("mc", n_samples=0)
     with pytest.raises(ValueError, match="kappa"):
         get_integrals("unscented", kappa=-1.0)
+    with pytest.raises(ValueError, match="unknown option\\(s\\) n_samples for EFE approximation 'laplace'; it takes none"):
+        get_integrals("laplace", n_samples=64)
+    with pytest.raises(ValueError, match="unknown option\\(s\\) kappa for EFE approximation 'mc'; it takes n_samples"):
+        get_integrals("mc", kappa=1.0)

@@ -62,7 +62,7 @@ GOOD = ArmModel("test_good", _good_program, ("w",), lambda latent: latent["w"].r
 def test_a_new_model_registers_and_runs():
     model = register_model(GOOD, replace=True)
     ab = arm_beliefs("laplace-batch", n_arms=2, n_features=2, n_labels=3, capacity=4, model=model)
-    state = ab.update(jax.random.PRNGKey(0), ab.init(), 1, jnp.array([0.5, -1.0]), jnp.asarray(2))
+    state, _ = ab.update(jax.random.PRNGKey(0), ab.init(jax.random.PRNGKey(1)), 1, jnp.array([0.5, -1.0]), jnp.asarray(2))
     assert isinstance(ab.beliefs(state), LatentBelief)
     with pytest.raises(ValueError, match="no hyperparameter prior_scale"):
         arm_beliefs("laplace-batch", n_arms=2, n_features=2, n_labels=3, capacity=4, model=model, model_options={"prior_scale": 2.0})
@@ -124,9 +124,11 @@ def test_every_model_runs_with_every_batch_backend(name, backend):
     ab = arm_beliefs(backend, n_arms=n_arms, n_features=n_features, n_labels=n_labels, capacity=6, model=name, **FAST[backend])
     rng = np.random.default_rng(0)
     update = jax.jit(ab.update)
-    state = ab.init()
+    state = ab.init(jax.random.PRNGKey(4))
     for i in range(4):
-        state = update(jax.random.PRNGKey(i), state, i % n_arms, jnp.asarray(rng.normal(size=n_features)), jnp.asarray(i % ab.n_outcomes))
+        state, info = update(
+            jax.random.PRNGKey(i), state, i % n_arms, jnp.asarray(rng.normal(size=n_features)), jnp.asarray(i % ab.n_outcomes)
+        )
     beliefs = ab.beliefs(state)
     model = get_model(name)
     expected_type = SampleBelief if model.softmax_layout else LatentBelief
@@ -141,7 +143,7 @@ def test_every_model_runs_with_every_batch_backend(name, backend):
         np.testing.assert_allclose(jnp.sum(efe.q, -1), 1.0, atol=1e-9)
     probs = jax.vmap(lambda b, x: sample_outcome_probs(jax.random.PRNGKey(2), b, x, 5))(beliefs, contexts)
     assert probs.shape == (n_arms, 5, ab.n_outcomes) and bool(jnp.all(jnp.isfinite(probs)))
-    assert all(np.isfinite(float(v)) for v in ab.diagnostics(state, 0).values())
+    assert all(np.isfinite(float(v)) for v in info)
 
 
 @pytest.mark.parametrize("name", ["logistic_arm", "dirichlet_arm", "hierarchical_softmax"])
@@ -166,9 +168,10 @@ def test_models_run_through_the_runner_and_the_agent(name, tmp_path):
     for a, b in zip(jax.tree.leaves(agent.state), jax.tree.leaves(back.state)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     if name == "logistic_arm":  # label 2 was the target: the model saw hits
-        assert np.asarray(agent.state.history.outcomes)[np.asarray(agent.state.history.mask)].tolist() == [1, 1, 1]
+        history = agent.state.backend.history  # a general model: the back-end state beside its eps (inference.arms.LatentDrawsState)
+        assert np.asarray(history.outcomes)[np.asarray(history.mask)].tolist() == [1, 1, 1]
     if name == "hierarchical_softmax":  # one joint history of every arm's observations
-        assert int(agent.state.history.count) == 3
+        assert int(agent.state.backend.history.count) == 3
 
 
 # --- the Dirichlet oracle ----------------------------------------------------------------------
@@ -180,7 +183,9 @@ def test_models_run_through_the_runner_and_the_agent(name, tmp_path):
 #: nuts:          laplace 0.022, mc 0.027, unscented 0.024, probit 0.065, laplace-bridge 0.089
 #: vi:            laplace 0.007, mc 0.002, unscented 0.008, probit 0.027, laplace-bridge 0.146
 ORACLE_BUDGET = {
-    "laplace-batch": {"laplace": 0.065, "mc": 0.066, "unscented": 0.062, "probit": 0.066, "laplace-bridge": 0.015},
+    # laplace-bridge: 0.015 held for the one eps of the old fixed PRNGKey(0) at 512 draws; over init keys
+    # 0, 1, 2, 100 it is 0.036-0.047 at 512 draws and 0.003-0.027 at 4096, so the test takes 4096 and 0.03.
+    "laplace-batch": {"laplace": 0.065, "mc": 0.066, "unscented": 0.062, "probit": 0.066, "laplace-bridge": 0.03},
     "nuts": {"laplace": 0.06, "mc": 0.06, "unscented": 0.06, "probit": 0.12, "laplace-bridge": 0.15},  # 100 draws: MC noise
     "vi": {"laplace": 0.011, "mc": 0.01, "unscented": 0.012, "probit": 0.04, "laplace-bridge": 0.22},
 }
@@ -192,15 +197,15 @@ MEAN_BUDGET = {"laplace-batch": 0.033, "nuts": 0.05, "vi": 0.021}
 def test_dirichlet_oracle_posterior_and_efe(backend):
     """Posterior mean and EFE under every approximation against the closed form Dir(alpha + n)."""
     preference = jnp.array([0.1, 0.2, 0.7])
-    ab = arm_beliefs(backend, n_arms=1, n_features=1, n_labels=3, capacity=32, model=DIRICHLET_ARM)
+    ab = arm_beliefs(backend, n_arms=1, n_features=1, n_labels=3, capacity=32, model=DIRICHLET_ARM, belief_draws=4096)
     update = jax.jit(ab.update)
     for counts in ([6, 2, 1], [2, 3, 15]):
         outcomes = np.repeat(np.arange(3), counts)
         np.random.default_rng(0).shuffle(outcomes)
         g_exact, q_exact, _ = exact_efe(jnp.array(counts), jnp.log(preference))
-        state = ab.init()
+        state = ab.init(jax.random.PRNGKey(100))
         for i, o in enumerate(outcomes):
-            state = update(jax.random.PRNGKey(i), state, 0, jnp.zeros(1), jnp.asarray(o))
+            state, _ = update(jax.random.PRNGKey(i), state, 0, jnp.zeros(1), jnp.asarray(o))
         belief = ab.beliefs(state)
         mean_err = float(jnp.max(jnp.abs(jnp.mean(belief.draws[0], 0) - q_exact)))
         assert mean_err < MEAN_BUDGET[backend], (counts, mean_err)
@@ -254,9 +259,9 @@ def test_hierarchical_model_pools_sites(pooling_case, backend):
     for name in ("softmax_arm", "hierarchical_softmax") if backend == "laplace-batch" else ("hierarchical_softmax",):
         ab = arm_beliefs(backend, n_arms=3, n_features=1, n_labels=2, capacity=30, model=name)
         update = jax.jit(ab.update)
-        state = prior = ab.init()
+        state = prior = ab.init(jax.random.PRNGKey(100))
         for i in range(len(xs)):
-            state = update(jax.random.PRNGKey(i), state, 0, jnp.asarray(xs[i]), jnp.asarray(1))
+            state, _ = update(jax.random.PRNGKey(i), state, 0, jnp.asarray(xs[i]), jnp.asarray(1))
 
         def q(s):
             return float(outcome_moments(mc, jax.random.PRNGKey(0), jax.tree.map(lambda a: a[1], ab.beliefs(s)), x0).q[1])

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 from jax import Array
 from jax.scipy.linalg import cho_solve, solve_triangular
 
-from inference.backend_base import Backend
+from inference.backends.base import Backend, history_sizes
 from inference.belief import GaussianBelief
 from inference.history import History, append, empty_history
 from inference.model_density import FlatModel
@@ -43,13 +43,18 @@ _ROUNDOFF = 100.0
 
 
 class BatchLaplaceState(NamedTuple):
-    """State of one arm: its history, the Laplace belief, and the last solve's diagnostics."""
+    """State of one arm: its history and the Laplace belief."""
 
     history: History
     mean: Array
     cov: Array
+
+
+class BatchLaplaceInfo(NamedTuple):
+    """What one update reports: ``max |grad U|`` at the returned mode and the Newton iterations taken."""
+
     grad_norm: Array
-    n_iter: Array
+    newton_iterations: Array
 
 
 def modified_cholesky(hess: Array, log_concave: bool) -> Array:
@@ -129,29 +134,35 @@ def warm_start(flat: FlatModel, history: History, mean: Array, cov: Array) -> Ar
     return jnp.where(potential(step) < value, step, mean)
 
 
-def batch_laplace(flat: FlatModel, capacity: int, n_features: int, *, tol: float | None = None, max_iter: int = 50) -> Backend:
-    """The batch Laplace back-end over ``flat`` with room for ``capacity`` observations per arm.
+def batch_laplace(spec, *, tol: float | None = None, max_iter: int = 50) -> Backend:
+    """The batch Laplace back-end over ``spec.flat`` with room for ``spec.capacity`` observations per arm.
 
     Parameters
     ----------
-    flat : FlatModel
-        The arm program (:func:`inference.model_density.flat_model`).
-    capacity : int
-        Largest number of observations of one arm.
-    n_features : int
-        Context length C.
+    spec : BackendSpec
+        Resolved for a history back-end: the arm program as a
+        :class:`~inference.model_density.FlatModel`, its capacity and C; any
+        model (a model without ``log_concave`` gets the modified Cholesky).
     tol : float, optional
         Stop Newton when ``max |grad U| < tol`` (1e-9 in float64, 1e-4 in float32).
     max_iter : int
         Upper bound on Newton iterations per update.
+
+    Raises
+    ------
+    ValueError
+        For a spec without a history (:func:`~inference.backends.base.history_sizes`) or ``max_iter < 1``.
     """
+    flat, capacity, n_features = history_sizes(spec, "laplace-batch")
+    if int(max_iter) < 1:
+        raise ValueError(f"max_iter must be positive, got {max_iter}")
 
-    def init(prior: GaussianBelief) -> BatchLaplaceState:
+    def init(key, prior: GaussianBelief) -> BatchLaplaceState:
+        del key
         hist = empty_history(capacity, n_features, prior.mean.dtype, pooled=flat.pooled)
-        zero = jnp.zeros((), prior.mean.dtype)
-        return BatchLaplaceState(hist, prior.mean, prior.cov, zero, jnp.zeros((), jnp.int32))
+        return BatchLaplaceState(hist, prior.mean, prior.cov)
 
-    def update(key, state: BatchLaplaceState, context: Array, outcome: Array, arm: Array | None = None) -> BatchLaplaceState:
+    def update(key, state: BatchLaplaceState, context: Array, outcome: Array, arm: Array | None = None):
         del key
         hist = append(state.history, context, outcome, arm)
         dtype = state.mean.dtype
@@ -160,12 +171,10 @@ def batch_laplace(flat: FlatModel, capacity: int, n_features: int, *, tol: float
         theta, chol, grad_norm, n_iter = newton_map(flat, hist, start, tol=tolerance, max_iter=max_iter)
         chol_inv = solve_triangular(chol, jnp.eye(theta.shape[0], dtype=dtype), lower=True)
         cov = chol_inv.T @ chol_inv  # H^{-1} = L^{-T} L^{-1}: one triangular solve, then a product
-        return BatchLaplaceState(hist, theta, 0.5 * (cov + cov.T), grad_norm, n_iter.astype(jnp.int32))
+        info = BatchLaplaceInfo(grad_norm, n_iter.astype(jnp.int32))
+        return BatchLaplaceState(hist, theta, 0.5 * (cov + cov.T)), info
 
     def belief(state: BatchLaplaceState) -> GaussianBelief:
         return GaussianBelief(state.mean, state.cov)
 
-    def diagnostics(state: BatchLaplaceState) -> dict:
-        return {"grad_norm": state.grad_norm, "newton_iterations": state.n_iter}
-
-    return Backend(init, update, belief, diagnostics)
+    return Backend(init, update, belief)

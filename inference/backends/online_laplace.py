@@ -12,14 +12,14 @@ with ``g = e_o - softmax(z*)`` and ``H = diag(p*) - p* p*^T`` at the logit mode
 ``z*`` (see :mod:`inference.laplace_mode`). Only the ``D x F`` block
 ``Sigma Phi`` is formed: ``O(D^2 F)`` per update. This equals the D-dimensional
 Laplace step (mode of the log posterior, covariance the inverse negative
-Hessian) to round-off; ``tests/test_laplace.py`` checks it against the NumPyro
+Hessian) to round-off; ``tests/inference/test_laplace.py`` checks it against the NumPyro
 program's log density.
 """
 
 import jax.numpy as jnp
 from jax import Array
 
-from inference.backend_base import Backend
+from inference.backends.base import Backend, NoInfo
 from inference.belief import GaussianBelief
 from inference.laplace_mode import solve_outcome
 from inference.logit_space import project
@@ -74,18 +74,40 @@ def laplace_update(belief: GaussianBelief, context: Array, outcome, *, n_outcome
     return _update(belief, context, jnp.asarray(outcome))
 
 
-def online_laplace() -> Backend:
+def online_laplace(spec) -> Backend:
     """The online logit-space Laplace back-end (the paper's measurement update).
 
-    State is the :class:`GaussianBelief` itself; ``update`` ignores its key.
-    """
+    Parameters
+    ----------
+    spec : BackendSpec
+        Its model must have the ``gaussian_prior`` flag (the paper's Gaussian
+        prior over the softmax Theta), and no hyperparameters but ``prior_mean``
+        and ``prior_var``.
 
-    def init(prior: GaussianBelief) -> GaussianBelief:
+    State is the :class:`GaussianBelief` itself; ``update`` ignores its key and
+    reports :class:`~inference.backends.base.NoInfo` (the step is closed-form).
+
+    Raises
+    ------
+    ValueError
+        For a model without the ``gaussian_prior`` flag or with further options.
+    """
+    if not spec.model.gaussian_prior:
+        raise ValueError(
+            f"model {spec.model.name!r} has no online update: the online Laplace back-end needs the paper's Gaussian prior "
+            "over the softmax Theta (the gaussian_prior flag); use a back-end that keeps a history"
+        )
+    extra = set(spec.hyperparameters) - {"prior_mean", "prior_var"}
+    if extra:
+        raise ValueError(f"the online Laplace back-end takes no model options, got {', '.join(sorted(extra))}")
+
+    def init(key, prior: GaussianBelief) -> GaussianBelief:
+        del key
         return prior
 
-    def update(key, state: GaussianBelief, context: Array, outcome: Array) -> GaussianBelief:
+    def update(key, state: GaussianBelief, context: Array, outcome: Array) -> tuple[GaussianBelief, NoInfo]:
         del key
-        return _update(state, context, outcome)
+        return _update(state, context, outcome), NoInfo()
 
     def belief(state: GaussianBelief) -> GaussianBelief:
         return state

@@ -31,7 +31,7 @@ from numpyro.infer import SVI, Trace_ELBO
 from numpyro.infer.autoguide import AutoLowRankMultivariateNormal, AutoMultivariateNormal, AutoNormal
 from numpyro.optim import optax_to_numpyro
 
-from inference.backend_base import Backend
+from inference.backends.base import Backend, history_sizes
 from inference.belief import GaussianBelief
 from inference.history import History, append, empty_history
 from inference.model_density import FlatModel
@@ -40,11 +40,16 @@ GUIDES = ("multivariate", "normal", "lowrank")
 
 
 class SviState(NamedTuple):
-    """State of one arm: history, guide parameters, last ELBO loss."""
+    """State of one arm: history and guide parameters."""
 
     history: History
     params: dict
-    loss: Array
+
+
+class SviInfo(NamedTuple):
+    """What one update reports: the mean ELBO loss of its last 10 Adam steps."""
+
+    elbo_loss: Array
 
 
 def _make_guide(kind: str, model, rank: int):
@@ -55,19 +60,19 @@ def _make_guide(kind: str, model, rank: int):
     return AutoLowRankMultivariateNormal(model, rank=rank)
 
 
-def prior_params(kind: str, flat: FlatModel, prior: GaussianBelief, rank: int) -> dict:
+def prior_params(key: Array, kind: str, flat: FlatModel, prior: GaussianBelief, rank: int) -> dict:
     """Guide parameters that make the guide equal to the (diagonal) prior.
 
     The low-rank guide cannot start at a zero factor ``W`` (the ELBO's
     gradient in ``W`` vanishes there, so it would stay diagonal): ``W`` starts
-    at 1 % of the prior sd times fixed normal draws, and the diagonal is
+    at 1 % of the prior sd times normal draws from ``key``, and the diagonal is
     reduced so that the variances still equal the prior's.
     """
     sd = jnp.sqrt(jnp.diag(prior.cov))
     if kind == "multivariate":
         return {"auto_loc": prior.mean, "auto_scale_tril": jnp.linalg.cholesky(prior.cov)}
     if kind == "lowrank":
-        draws = jax.random.normal(jax.random.PRNGKey(0), (prior.mean.shape[0], rank), prior.mean.dtype)
+        draws = jax.random.normal(key, (prior.mean.shape[0], rank), prior.mean.dtype)
         factor = 0.01 * sd[:, None] * draws / jnp.sqrt(rank)
         return {"auto_loc": prior.mean, "auto_cov_factor": factor, "auto_scale": jnp.sqrt(sd**2 - jnp.sum(factor**2, axis=1))}
     locs, scales = flat.unravel(prior.mean), flat.unravel(sd)
@@ -109,9 +114,7 @@ def fit_guide(
 
 
 def svi(
-    flat: FlatModel,
-    capacity: int,
-    n_features: int,
+    spec,
     *,
     guide: str = "multivariate",
     num_steps: int = 100,
@@ -119,12 +122,12 @@ def svi(
     learning_rate: float = 0.02,
     rank: int = 4,
 ) -> Backend:
-    """The SVI back-end over ``flat`` with room for ``capacity`` observations per arm.
+    """The SVI back-end over ``spec.flat`` with room for ``spec.capacity`` observations per arm.
 
     Parameters
     ----------
-    flat : FlatModel
-    capacity, n_features : int
+    spec : BackendSpec
+        Resolved for a history back-end (any model: the autoguide covers its flat latent).
     guide : {"multivariate", "normal", "lowrank"}
     num_steps : int
         Adam steps per update (warm-started).
@@ -137,30 +140,28 @@ def svi(
     Raises
     ------
     ValueError
-        For an unknown guide or a count that is not positive.
+        For an unknown guide, a count that is not positive, or a spec without a history.
     """
+    flat, capacity, n_features = history_sizes(spec, "vi")
     if guide not in GUIDES:
         raise ValueError(f"unknown guide {guide!r}; choose one of {', '.join(GUIDES)}")
     if min(num_steps, num_particles, rank) < 1 or not learning_rate > 0:
         raise ValueError("num_steps, num_particles, rank and learning_rate must be positive")
 
-    def init(prior: GaussianBelief) -> SviState:
+    def init(key, prior: GaussianBelief) -> SviState:
         dtype = prior.mean.dtype
-        params = prior_params(guide, flat, prior, rank)
-        return SviState(empty_history(capacity, n_features, dtype, pooled=flat.pooled), params, jnp.zeros((), dtype))
+        params = prior_params(key, guide, flat, prior, rank)
+        return SviState(empty_history(capacity, n_features, dtype, pooled=flat.pooled), params)
 
-    def update(key, state: SviState, context: Array, outcome: Array, arm: Array | None = None) -> SviState:
+    def update(key, state: SviState, context: Array, outcome: Array, arm: Array | None = None) -> tuple[SviState, SviInfo]:
         hist = append(state.history, context, outcome, arm)
         params, losses = fit_guide(
             flat, guide, key, hist, state.params, num_steps=num_steps, num_particles=num_particles, learning_rate=learning_rate, rank=rank
         )
         params = jax.tree.map(lambda new, old: new.astype(old.dtype), params, state.params)
-        return SviState(hist, params, jnp.mean(losses[-10:]).astype(state.loss.dtype))
+        return SviState(hist, params), SviInfo(jnp.mean(losses[-10:]).astype(state.history.contexts.dtype))
 
     def belief(state: SviState) -> GaussianBelief:
         return guide_gaussian(guide, flat, state.params)
 
-    def diagnostics(state: SviState) -> dict:
-        return {"elbo_loss": state.loss}
-
-    return Backend(init, update, belief, diagnostics)
+    return Backend(init, update, belief)

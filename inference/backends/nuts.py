@@ -22,7 +22,7 @@ import jax.numpy as jnp
 from jax import Array
 from numpyro.infer.hmc import hmc
 
-from inference.backend_base import Backend
+from inference.backends.base import Backend, history_sizes
 from inference.belief import GaussianBelief, SampleBelief
 from inference.history import History, append, empty_history
 from inference.model_density import FlatModel
@@ -36,9 +36,14 @@ class NutsState(NamedTuple):
     position: Array  # (D,)
     step_size: Array  # ()
     inverse_mass: Array  # (D,)
-    divergences: Array  # () in the last update's kept draws
-    accept_prob: Array  # () mean over the kept draws
-    num_steps: Array  # () mean leapfrog steps per draw
+
+
+class NutsInfo(NamedTuple):
+    """What one update reports about its kept draws."""
+
+    divergences: Array  # () divergent transitions
+    accept_prob: Array  # () mean acceptance probability
+    leapfrog_steps: Array  # () mean leapfrog steps per draw
 
 
 def run_nuts(
@@ -86,22 +91,19 @@ def run_nuts(
 
 
 def nuts(
-    flat: FlatModel,
-    capacity: int,
-    n_features: int,
+    spec,
     *,
     num_warmup: int = 50,
     num_samples: int = 100,
     max_tree_depth: int = 6,
     initial_step_size: float = 0.1,
 ) -> Backend:
-    """The NUTS back-end over ``flat`` with room for ``capacity`` observations per arm.
+    """The NUTS back-end over ``spec.flat`` with room for ``spec.capacity`` observations per arm.
 
     Parameters
     ----------
-    flat : FlatModel
-    capacity, n_features : int
-        Largest history of one arm; context length C.
+    spec : BackendSpec
+        Resolved for a history back-end (any model: NUTS needs only the potential).
     num_warmup, num_samples : int
         Adaptation steps and kept draws per update.
     max_tree_depth : int
@@ -112,31 +114,26 @@ def nuts(
     Raises
     ------
     ValueError
-        If a count is not positive.
+        If a count is not positive, or the spec has no history.
     """
+    flat, capacity, n_features = history_sizes(spec, "nuts")
     if min(num_warmup, num_samples, max_tree_depth) < 1:
         raise ValueError("num_warmup, num_samples and max_tree_depth must be positive")
 
-    def init(prior: GaussianBelief) -> NutsState:
+    def init(key, prior: GaussianBelief) -> NutsState:
         dtype = prior.mean.dtype
-        # The prior's draws stand in until the first observation (the belief is the prior).
-        draws = (
-            prior.mean
-            + jax.random.normal(jax.random.PRNGKey(0), (num_samples, prior.mean.shape[0]), dtype) @ jnp.linalg.cholesky(prior.cov).T
-        )
-        zero = jnp.zeros((), dtype)
+        # Draws of the prior (from ``key``) stand in until the first observation (the belief is the prior).
+        normal = jax.random.normal(key, (num_samples, prior.mean.shape[0]), dtype)
+        draws = prior.mean + normal @ jnp.linalg.cholesky(prior.cov).T
         return NutsState(
             empty_history(capacity, n_features, dtype, pooled=flat.pooled),
             draws,
             prior.mean,
             jnp.asarray(initial_step_size, dtype),
             jnp.diag(prior.cov),
-            zero,
-            zero,
-            zero,
         )
 
-    def update(key, state: NutsState, context: Array, outcome: Array, arm: Array | None = None) -> NutsState:
+    def update(key, state: NutsState, context: Array, outcome: Array, arm: Array | None = None) -> tuple[NutsState, NutsInfo]:
         hist = append(state.history, context, outcome, arm)
         draws, diverging, accept, steps, step_size, mass = run_nuts(
             flat,
@@ -150,21 +147,10 @@ def nuts(
             max_tree_depth=max_tree_depth,
         )
         dtype = state.position.dtype
-        return NutsState(
-            hist,
-            draws,
-            draws[-1],
-            step_size.astype(dtype),
-            mass.astype(dtype),
-            jnp.sum(diverging).astype(dtype),
-            jnp.mean(accept).astype(dtype),
-            jnp.mean(steps).astype(dtype),
-        )
+        info = NutsInfo(jnp.sum(diverging).astype(dtype), jnp.mean(accept).astype(dtype), jnp.mean(steps).astype(dtype))
+        return NutsState(hist, draws, draws[-1], step_size.astype(dtype), mass.astype(dtype)), info
 
     def belief(state: NutsState) -> SampleBelief:
         return SampleBelief(state.draws)
 
-    def diagnostics(state: NutsState) -> dict:
-        return {"divergences": state.divergences, "accept_prob": state.accept_prob, "leapfrog_steps": state.num_steps}
-
-    return Backend(init, update, belief, diagnostics)
+    return Backend(init, update, belief)

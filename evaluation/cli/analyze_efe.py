@@ -1,0 +1,118 @@
+"""``aif-cmab analyze-efe``: how the back-end and EFE approximation change the EFE, decisions and regret."""
+
+import time
+
+from evaluation.cli.common import backend_help, named_instance, parse_options
+
+
+def add_parser(sub) -> None:
+    """Add the ``analyze-efe`` command to the subparsers ``sub``."""
+    efe = sub.add_parser(
+        "analyze-efe",
+        help="how the back-end and EFE approximation change EFE, decisions and regret",
+        description="Takes decision states along real AIF trajectories, computes every back-end's belief on the same "
+        "histories, evaluates the EFE of every arm under every approximation, and compares it with a reference "
+        "(Monte Carlo over long NUTS draws, checked by ArviZ r_hat and ESS): relative EFE error, rank agreement of "
+        "the arms, agreement of the chosen arm, KL between the action distributions, and the regret when each pair "
+        "drives the agent. Writes OUT/efe_analysis.nc (an ArviZ DataTree: posterior and sample_stats of the reference "
+        "NUTS draws, groups efe, efe_error, metrics, states), OUT/summary.md "
+        "and the figures.",
+    )
+    efe.add_argument("--out", default="results/efe", help="folder to write (default: results/efe)")
+    efe.add_argument("--scenario", default="dynamic", help="scenario of the trajectories and regret runs (default: dynamic)")
+    efe.add_argument("--instance", default="cuprite", help="cuprite (default), gaussian, or an instance file")
+    efe.add_argument("--runs", type=int, default=2, help="trajectories (default: 2)")
+    efe.add_argument("--state-steps", default="5,20,50", help="steps at which states are taken (default: 5,20,50)")
+    efe.add_argument(
+        "--backends",
+        default=None,
+        help="comma-separated back-ends to compare, of "
+        + backend_help()
+        + " (default: all; those that keep a history for a model without an online update)",
+    )
+    efe.add_argument(
+        "--model",
+        default="softmax_arm",
+        help="arm model with one parameter per arm: softmax_arm (default), logistic_arm, dirichlet_arm, or a registered one",
+    )
+    efe.add_argument("--model-option", action="append", default=[], metavar="KEY=VALUE", help="a hyperparameter of the model, repeatable")
+    efe.add_argument(
+        "--approximations", default="laplace,mc,unscented,probit,laplace-bridge", help="EFE approximations (default: all five)"
+    )
+    efe.add_argument("--reference-draws", type=int, default=500, help="reference NUTS draws per chain, 2 chains (default: 500)")
+    efe.add_argument(
+        "--keep-draws",
+        type=int,
+        default=100,
+        help="reference NUTS draws per chain kept in efe_analysis.nc's posterior group, evenly thinned; "
+        "0 keeps none (r_hat and ESS always use all of them; default: 100)",
+    )
+    efe.add_argument("--regret-runs", type=int, default=10, help="runs of the experiment each pair drives, 0 to skip (default: 10)")
+    efe.add_argument("--regret-steps", type=int, default=40, help="steps of that experiment (default: 40)")
+    efe.add_argument("--seed", type=int, default=0, help="PRNG seed (default: 0)")
+    efe.add_argument(
+        "--quick", action="store_true", help="small sizes everywhere, for a smoke test (a few minutes: one compilation per pair dominates)"
+    )
+    efe.add_argument("--quiet", action="store_true", help="no progress bar")
+    efe.set_defaults(func=handle)
+
+
+def handle(args) -> int:
+    from pathlib import Path
+
+    from bandits.files import check_output_path, write_text
+    from evaluation.efe_analysis import AnalysisConfig, analyze_efe, summary_markdown, summary_table, write_analysis
+    from evaluation.efe_plots import plot_all
+
+    def names(text):
+        return tuple(s.strip() for s in text.split(",") if s.strip())
+
+    try:
+        steps = tuple(int(s) for s in names(args.state_steps))
+    except ValueError:
+        raise ValueError(f"--state-steps must be comma-separated integers, got {args.state_steps!r}") from None
+    sizes = dict(
+        n_runs=args.runs,
+        state_steps=steps,
+        reference_draws=args.reference_draws,
+        regret_runs=args.regret_runs,
+        regret_steps=args.regret_steps,
+        keep_draws=args.keep_draws,
+    )
+    if args.quick:
+        sizes = dict(
+            n_runs=1,
+            state_steps=(3, 10),
+            reference_draws=200,
+            reference_warmup=150,
+            regret_runs=2,
+            regret_steps=6,
+            keep_draws=min(args.keep_draws, 50),
+            backend_options={"nuts": {"num_warmup": 50, "num_samples": 100}, "vi": {"num_steps": 200}},
+            runner_options={"nuts": {"num_warmup": 10, "num_samples": 20}, "vi": {"num_steps": 20}},
+        )
+    from inference.backends import batch_backends, default_backend, keeps_history
+
+    online = default_backend(args.model)
+    backends = args.backends or ",".join((online,) * (not keeps_history(online)) + batch_backends())
+    config = AnalysisConfig(
+        scenario=args.scenario,
+        backends=names(backends),
+        approximations=names(args.approximations),
+        seed=args.seed,
+        model=args.model,
+        model_options=parse_options(args.model_option, "--model-option"),
+        **sizes,
+    )
+    check_output_path(args.out, what="--out", folder=True)
+    t0 = time.perf_counter()
+    instance = named_instance(args.instance)
+    ds = analyze_efe(instance, config, progress=not args.quiet, precision=args.precision)
+    out = Path(args.out)
+    path = write_analysis(ds, out / "efe_analysis.nc")
+    figures = plot_all(ds, out)
+    table = summary_table(ds).to_dataframe()
+    write_text(out / "summary.md", summary_markdown(ds))
+    print(f"wrote {path}, {out / 'summary.md'} and {len(figures)} figures ({time.perf_counter() - t0:.1f} s)")
+    print(table.round(3).to_string())
+    return 0

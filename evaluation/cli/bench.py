@@ -1,0 +1,47 @@
+"""``aif-cmab bench``: the speed benchmark (:mod:`evaluation.bench`)."""
+
+import time
+
+
+def add_parser(sub) -> None:
+    """Add the ``bench`` command to the subparsers ``sub``."""
+    bench = sub.add_parser(
+        "bench",
+        help="time a decision, an experiment, the scaling in K, F, C and runs, float32, and the naive reference",
+        description="(a) one decision (EFE of all arms + update), (b) 6 policies x 100 runs x 150 steps, (c) per-step "
+        "cost as K, F, C, runs grow, (d) float32 vs float64, (e) the paper's D-dimensional Newton in NumPy/SciPy "
+        "(evaluation/reference.py) and the speed-up over it. Prints a table with the targets and writes JSON.",
+    )
+    bench.add_argument("--quick", action="store_true", help="small sizes, for a smoke test")
+    bench.add_argument(
+        "--naive", default=None, help="a module file with the naive reference's functions (default: the packaged evaluation/reference.py)"
+    )
+    bench.add_argument("--no-naive", action="store_true", help="skip (e), the naive reference (about a minute)")
+    bench.add_argument("--out", default="results/bench.json", help="JSON to write (default: results/bench.json)")
+    bench.add_argument(
+        "--backends",
+        default="",
+        help="also time one 100-run x 150-step AIF experiment (dynamic scenario, compilation included) "
+        "with each of these comma-separated back-ends, e.g. laplace,laplace-batch,vi,nuts "
+        "(minutes each; default: none)",
+    )
+    bench.set_defaults(func=handle)
+
+
+def handle(args) -> int:
+    from bandits.files import check_output_path, write_json
+    from evaluation.bench import format_table, run_bench
+
+    t0 = time.perf_counter()
+    from inference.backends import check_backend
+
+    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    for name in backends:
+        check_backend(name)
+    out = check_output_path(args.out, what="--out")
+    result = run_bench(quick=args.quick, naive=not args.no_naive, naive_path=args.naive, backends=backends)
+    result["bench_seconds"] = time.perf_counter() - t0
+    write_json(out, result)
+    print(format_table(result))
+    print(f"wrote {out} ({result['bench_seconds']:.0f} s)")
+    return 0

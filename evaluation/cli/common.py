@@ -1,0 +1,65 @@
+"""Helpers that several commands share: ``KEY=VALUE`` options and instances by name."""
+
+
+def parse_options(pairs, flag: str = "--backend-option") -> dict:
+    """``["num_samples=200", "guide=normal"]`` -> ``{"num_samples": 200, "guide": "normal"}`` (numbers parsed).
+
+    Raises
+    ------
+    ValueError
+        For an item without ``=``.
+    """
+    out = {}
+    for item in pairs:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"{flag} must be KEY=VALUE, got {item!r}")
+        for cast in (int, float):
+            try:
+                value = cast(value)
+                break
+            except ValueError:
+                continue
+        out[key.strip()] = value
+    return out
+
+
+def named_instance(spec: str):
+    """The instance ``spec`` names (``cuprite``, ``gaussian`` or a file), with a progress bar if it is built."""
+    from bandits.scene.default import resolve_instance
+
+    return resolve_instance(spec, progress=True)
+
+
+def recorded_instance(results):
+    """The default instance's Dataset when the results in ``results`` were run on it, else None (summarised from the results)."""
+    import json
+
+    import xarray as xr
+
+    from bandits.scene import open_instance_dataset
+    from bandits.scene.default import default_instance_path
+
+    path = results / "stationary.nc"
+    if not path.exists() or not default_instance_path().exists():
+        return None
+    with xr.open_dataset(path, engine="netcdf4") as ds:
+        recorded = json.loads(ds.attrs.get("instance_provenance", "{}"))
+    cached = open_instance_dataset(default_instance_path())
+    return cached if json.loads(cached.attrs.get("provenance", "{}")) == recorded else None
+
+
+#: The ``--policies`` help of the commands that run policies.
+POLICY_HELP = (
+    "comma-separated policies: aif (active inference, gamma=30), ts (Thompson sampling), "
+    "ids (information-directed sampling), bayes-ucb (Bayes-UCB, c=0), "
+    "ucb (c=0.8), egreedy (epsilon=0.3), softmax (Boltzmann, tau=0.1), oracle (knows Theta*), "
+    "or a label of the scenario such as 'egreedy (running)' (the classic policies on the running mean of rewards)"
+)
+
+
+def backend_help() -> str:
+    """``name (description), ...`` of every registered back-end, from :data:`inference.backends.BACKENDS` (imports no JAX)."""
+    from inference.backends import BACKENDS
+
+    return ", ".join(f"{name} ({entry.description})" for name, entry in BACKENDS.items())

@@ -1,0 +1,108 @@
+"""The ``aif-cmab`` parser and entry point: one module per command registers itself with ``set_defaults(func=...)``.
+
+Nothing here, nor in any command module at import, loads JAX: the parser is
+built, and ``--help`` or an argument error answered, before any library code
+loads. Each command's ``handle`` imports what it uses.
+"""
+
+import argparse
+import os
+import sys
+import time
+
+from evaluation.cli import analyze_efe, bench, combine, instance, list_models, plot, report, run, scene, sweep, trials
+
+DESCRIPTION = """\
+Contextual multi-armed bandits decided by active inference (Wakayama et al. 2024).
+
+A robot picks, step after step, which of K survey sites to sample so that it
+finds the mineral a scientist prefers. Each site is an arm with a softmax
+outcome model over F mineral labels, driven by the context (a PCA-reduced
+pixel spectrum) drawn at that site each step. Results are xarray Datasets in
+netCDF, readable by xarray and ArviZ.
+"""
+
+#: The command modules, in the order ``--help`` lists them.
+COMMANDS = (run, list_models, plot, trials, sweep, combine, bench, analyze_efe, report, scene, instance)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``aif-cmab`` parser: the global options, then each module of :data:`COMMANDS` adds its command."""
+    parser = argparse.ArgumentParser(prog="aif-cmab", description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument(
+        "--precision",
+        choices=("float64", "float32"),  # models.precision.PRECISIONS, which imports JAX
+        default="float64",
+        help="floating type of the computations of run, trials, analyze-efe and instance build: float64 (default; "
+        "the paper's wide prior needs it) or float32 (faster)",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for command in COMMANDS:
+        command.add_parser(sub)
+    return parser
+
+
+#: Where an unexpected exception's traceback is written (the one line at the CLI names the file).
+def log_dir():
+    from bandits.files import cache_dir
+
+    return cache_dir() / "logs"
+
+
+def _write_crash_log(command: str) -> str:
+    """The current exception's traceback into a new log file; returns its path (or a reason it could not be written)."""
+    import traceback
+
+    from bandits.files import write_text
+
+    path = log_dir() / f"aif-cmab-{command}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.log"
+    try:
+        write_text(path, f"aif-cmab {command}, argv {sys.argv}\n\n" + traceback.format_exc())
+    except OSError as err:
+        return f"(no log: {err})"
+    return str(path)
+
+
+def main(argv=None) -> int:
+    """Run one command; every failure is one line on stderr, never a traceback.
+
+    Exit status: 0 done, 1 done with failed sweep cells, 2 bad input (``ValueError``,
+    ``OSError``), 3 a bug (the traceback goes to a log file named in the line),
+    130 Ctrl-C, 143 SIGTERM. What was finished is kept (every writer is atomic,
+    :mod:`bandits.files`).
+    """
+    import signal
+
+    from bandits.files import Terminated, raise_terminated
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    where = f"aif-cmab {args.command}"
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
+    try:
+        from inference.compilation_cache import enable_compilation_cache
+
+        enable_compilation_cache()
+        return args.func(args)  # each command passes args.precision to the entry point it calls
+    except (ValueError, OSError, OverflowError) as err:
+        print(f"{where}: error: {str(err).splitlines()[0] if str(err) else type(err).__name__}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{where}: interrupted; finished files are kept, no partial file is left", file=sys.stderr)
+        return 130
+    except Terminated:
+        print(f"{where}: terminated; finished files are kept, no partial file is left", file=sys.stderr)
+        return 143
+    except Exception as err:  # a bug: one line here, the traceback in a log file
+        log = _write_crash_log(args.command)
+        print(f"{where}: internal error {type(err).__name__}: {err}; traceback in {log}", file=sys.stderr)
+        return 3
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,146 @@
+"""``aif-cmab run``: one scenario's Monte Carlo experiment to a results netCDF."""
+
+import time
+
+from evaluation.cli.common import POLICY_HELP, backend_help, named_instance, parse_options
+from evaluation.scenarios import packaged_scenario_names
+
+
+def add_parser(sub) -> None:
+    """Add the ``run`` command to the subparsers ``sub``."""
+    run = sub.add_parser(
+        "run",
+        help="run a Monte Carlo experiment and write its results to netCDF",
+        description="Run every policy on the same pixel draws (common random numbers) and write one "
+        "netCDF file with dims policy, run, step, arm, outcome.",
+    )
+    run.add_argument(
+        "--scenario",
+        default="stationary",
+        help=f"a scenario name ({', '.join(packaged_scenario_names())}, or one in $AIF_CMAB_SCENARIOS) or a .toml file; it sets "
+        "the preference schedule, runs, steps, policies and their hyperparameters, back-end and prior (default: stationary)",
+    )
+    run.add_argument("--runs", type=int, default=None, help="Monte Carlo runs (default: the scenario's, 100)")
+    run.add_argument("--steps", type=int, default=None, help="decision steps (default: the scenario's, 100 stationary, 150 dynamic)")
+    run.add_argument("--policies", default=None, help=POLICY_HELP + " (default: the scenario's)")
+    run.add_argument(
+        "--mode",
+        default=None,
+        help="outcome of a chosen site: label (the drawn pixel's label, the paper's) or model "
+        "(a draw from softmax(Theta*)); default: the scenario's",
+    )
+    run.add_argument(
+        "--backend",
+        default=None,
+        help="inference back-end: " + backend_help() + "; default: the scenario's, laplace",
+    )
+    run.add_argument(
+        "--backend-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an option of the back-end, repeatable: nuts num_warmup, num_samples, max_tree_depth; vi guide "
+        "(multivariate, normal, lowrank), num_steps, num_particles, learning_rate, rank; laplace-batch tol, max_iter",
+    )
+    run.add_argument(
+        "--model",
+        default=None,
+        help="arm model, a NumPyro program registered in models/ (see 'aif-cmab models'): softmax_arm (the "
+        "paper's, default), logistic_arm (hit/miss of the target), dirichlet_arm (non-contextual), "
+        "hierarchical_softmax (sites pooled); a model other than softmax_arm runs with a batch back-end",
+    )
+    run.add_argument(
+        "--model-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a hyperparameter of the model's program, repeatable: concentration (dirichlet_arm), pool_scale "
+        "(hierarchical_softmax); prior_mean and prior_var come from the scenario",
+    )
+    run.add_argument(
+        "--efe",
+        default=None,
+        help="EFE approximation of the aif policy: laplace (the paper's), mc, unscented, probit, laplace-bridge "
+        "(default: the scenario's, laplace)",
+    )
+    run.add_argument(
+        "--instance",
+        default="cuprite",
+        help="bandit instance: cuprite (default; the synthetic Cuprite-like scene through the pipeline, built once "
+        "and cached in $AIF_CMAB_CACHE or ~/.cache/aif-cmab), gaussian (seeded Gaussian context pools, no scene; "
+        "quick), or an instance file written by 'aif-cmab instance build'",
+    )
+    run.add_argument("--seed", type=int, default=None, help="PRNG seed of the experiment (default: the scenario's, 0)")
+    run.add_argument("--out", default="results/results.nc", help="netCDF file to write (default: results/results.nc)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=handle)
+
+
+def handle(args) -> int:
+    from inference.backends import check_backend  # imports no JAX: the cheapest checks come first
+
+    if args.runs is not None and args.runs <= 0:
+        raise ValueError(f"--runs must be positive, got {args.runs}")
+    if args.steps is not None and args.steps <= 0:
+        raise ValueError(f"--steps must be positive, got {args.steps}")
+    if args.backend is not None:
+        check_backend(args.backend)
+    from bandits.files import check_output_path
+
+    check_output_path(args.out, what="--out")
+    from bandits.environment import MODES
+    from evaluation.experiment import run_scenario
+    from evaluation.results import final_regret_table, trouble_lines, write_netcdf
+
+    if args.mode is not None and args.mode not in MODES:
+        raise ValueError(f"unknown mode {args.mode!r}; choose one of {', '.join(MODES)}")
+    from inference.validation import check_seed
+
+    if args.seed is not None:
+        check_seed(args.seed, "--seed")
+    from bandits.policies import parse_policies
+    from evaluation.scenarios import get_scenario
+    from inference.outcome_integrals import get_integrals
+
+    # Check every name before the (possibly slow) instance is built.
+    scenario = get_scenario(args.scenario)
+    check_backend(args.backend or scenario.backend)
+    from models import get_model
+
+    get_model(args.model)
+    model_options = parse_options(args.model_option, flag="--model-option")
+    if args.efe is not None:
+        get_integrals(args.efe)
+    backend_options = parse_options(args.backend_option)
+    if args.policies is not None:
+        parse_policies(args.policies, extra=scenario.policies)
+    t0 = time.perf_counter()
+    instance = named_instance(args.instance)
+    ds = run_scenario(
+        scenario,
+        policies=args.policies,
+        n_runs=args.runs,
+        n_steps=args.steps,
+        mode=args.mode,
+        seed=args.seed,
+        backend=args.backend,
+        backend_options=backend_options or None,
+        efe=args.efe,
+        instance=instance,
+        progress=not args.quiet,
+        model=args.model,
+        model_options=model_options or None,
+        precision=args.precision,
+    )
+    path = write_netcdf(ds, args.out)
+    realized, site = final_regret_table(ds, "realized_regret"), final_regret_table(ds, "site_regret")
+    print(f"wrote {path} ({time.perf_counter() - t0:.1f} s)")
+    print(f"final regret over {ds.sizes['run']} runs, {ds.sizes['step']} steps ({scenario.name}), mean ± sd:")
+    width = max(len(str(n)) for n in realized["policy"].values)
+    print(f"  {'policy':>{width}}  {'realised (paper)':>17}  {'site (eq. 2)':>15}")
+    for name in realized["policy"].values:
+        r, s = realized.sel(policy=name), site.sel(policy=name)
+        print(f"  {name:>{width}}  {float(r['mean']):8.2f} ± {float(r['sd']):6.2f}  {float(s['mean']):7.2f} ± {float(s['sd']):5.2f}")
+    for line in trouble_lines(ds):
+        print(f"warning: {line}")
+    return 0
