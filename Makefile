@@ -4,6 +4,9 @@
 # make test  set up .venv (when missing) and run the test suite
 # make test-fast  the suite without the tests marked slow (notebooks, long back-end runs, the bench, the wheel)
 # make lint  ruff check and ruff format --check (rules in pyproject.toml)
+# make docs  build the documentation site into docs/_build/html (notebooks at the reduced size; FULL=1 at full
+#            size), warnings as errors; notebook executions are cached in .jupyter_cache/ (unchanged sources
+#            execute nothing). make docs-serve serves it on http://127.0.0.1:8000
 # make lock  refresh constraints.txt, the tested versions CI installs (make test CONSTRAINTS=constraints.txt)
 #
 # A Python >= 3.12 is needed (ArviZ 1.x and a current jax need it). The first one
@@ -23,7 +26,7 @@ FIND_PYTHON = for p in $(PYTHON) python3.12 python3.13 python3.14 python3 $$(ls 
 	  if command -v $$p >/dev/null 2>&1 && $$p -c 'import sys; sys.exit(sys.version_info < (3, 12))' >/dev/null 2>&1; then echo $$p; break; fi; \
 	done
 
-.PHONY: run test test-fast lint lock clean
+.PHONY: run test test-fast lint lock clean docs docs-serve
 
 $(BIN)/.installed: pyproject.toml
 	@py=$$($(FIND_PYTHON)); \
@@ -48,6 +51,15 @@ test: $(BIN)/.installed
 test-fast: $(BIN)/.installed
 	$(BIN)/python -m pytest -n 2 --dist worksteal -m "not slow"
 
+docs: $(BIN)/.installed
+	cd docs && AIF_CMAB_QUICK=$(if $(FULL),0,1) MPLBACKEND=module://matplotlib_inline.backend_inline \
+	  AIF_CMAB_NB_CACHE=$(CURDIR)/.jupyter_cache/$(if $(FULL),full,quick) \
+	  $(CURDIR)/$(BIN)/sphinx-build -W --keep-going -q -b html . _build/html
+	@echo "built docs/_build/html/index.html"
+
+docs-serve: docs
+	$(BIN)/python -m http.server --directory docs/_build/html --bind 127.0.0.1 8000
+
 lint: $(BIN)/.installed
 	$(BIN)/ruff check $(LINT_PATHS)
 	$(BIN)/ruff format --check $(LINT_PATHS)
@@ -58,4 +70,4 @@ lock: $(BIN)/.installed
 	@echo "wrote constraints.txt ($$(grep -vc '^#' constraints.txt) pins)"
 
 clean:
-	rm -rf $(VENV) $(RESULTS) .pytest_cache
+	rm -rf $(VENV) $(RESULTS) .pytest_cache docs/_build docs/reproduction .jupyter_cache

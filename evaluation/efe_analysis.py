@@ -639,7 +639,7 @@ def analysis_dataset(
 
 
 def summary_table(ds: xr.Dataset) -> xr.Dataset:
-    """Per (backend, approximation): mean |relative EFE error|, rank and choice agreement, mean action KL, regret."""
+    """Per (backend, approximation): mean absolute relative EFE error, rank and choice agreement, mean action KL, regret."""
     regret = ds["final_regret"]
     n = regret.count("regret_run")
     return xr.Dataset(

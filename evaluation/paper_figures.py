@@ -1,4 +1,4 @@
-"""The paper's figures from results Datasets (PNG, matplotlib Agg).
+"""The paper's figures from results Datasets (PNG, matplotlib).
 
 - :func:`plot_regret_split`: per policy, the runs whose final regret is above
   and below the overall mean, each group's mean and 1-sigma band (Fig. 10).
@@ -13,10 +13,7 @@ The regret figures plot the paper's realised regret unless told otherwise
 (``variable``), and say which on their axes.
 """
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 

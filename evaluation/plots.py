@@ -1,9 +1,6 @@
 """Figures of results: cumulative regret per policy with 1-sigma bands."""
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 import xarray as xr  # noqa: E402
 
 from bandits.files import save_figure  # noqa: E402

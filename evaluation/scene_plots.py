@@ -1,4 +1,4 @@
-"""Figures of the scene and of the instance built from it (PNG, matplotlib Agg).
+"""Figures of the scene and of the instance built from it (PNG, matplotlib).
 
 Scene: a false-colour composite with the sites outlined, the class map, the
 mean spectrum of each class beside its USGS endmember. Instance: the PCA's
@@ -8,9 +8,6 @@ histograms of the learned biases.
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 

@@ -48,12 +48,11 @@ def softmax_arm(
         Rows with ``False`` contribute exactly zero log-likelihood (a
         fixed-capacity history buffer).
 
-    Sample sites
-    ------------
-    theta : (C + 1, F)
-        Rows ``0..C-1`` weights, last row bias (docs/design.md, section 2).
-    outcome : (N,)
-        The categorical observations.
+    Notes
+    -----
+    Two sample sites: ``theta`` of shape (C + 1, F), rows ``0..C-1`` weights and
+    the last row the bias (docs/design.md, section 2), and ``outcome`` (N,), the
+    categorical observations.
     """
     n_obs, n_features = contexts.shape
     loc = jnp.asarray(prior_mean, dtype=contexts.dtype)

@@ -75,6 +75,7 @@ def main(argv=None) -> int:
 
     from bandits.files import Terminated, raise_terminated
 
+    os.environ.setdefault("MPLBACKEND", "Agg")  # the CLI writes figures to files; no window, thread-safe
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:

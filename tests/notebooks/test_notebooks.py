@@ -1,25 +1,25 @@
-"""Every notebook runs top to bottom at a reduced size (AIF_CMAB_QUICK=1)."""
+"""The notebooks: jupytext sources paired with their ``.ipynb``; they are executed once, by the docs build (tests/docs/test_site.py)."""
 
-from pathlib import Path
-
+import jupytext
 import nbformat
-import pytest
 from helpers import ROOT
-from nbclient import NotebookClient
 
-pytestmark = pytest.mark.slow  # long runs: make test runs them, make test-fast skips them
-
-NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.py"))
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_executes(path, monkeypatch):
-    monkeypatch.setenv("AIF_CMAB_QUICK", "1")
-    monkeypatch.setenv("MPLBACKEND", "Agg")
-    nb = nbformat.read(path, as_version=4)
-    assert all(not cell.get("outputs") for cell in nb.cells if cell.cell_type == "code"), "store notebooks without outputs"
-    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
+def test_each_notebook_is_paired_with_its_jupytext_source_and_stored_without_outputs():
+    """The ``py:percent`` file is the source of truth; the ``.ipynb`` beside it must hold the same cells, without outputs."""
+    assert [p.stem for p in NOTEBOOKS] == [p.stem for p in sorted((ROOT / "notebooks").glob("*.ipynb"))]
+    for path in NOTEBOOKS:
+        source = jupytext.read(path)
+        stored = nbformat.read(path.with_suffix(".ipynb"), as_version=4)
+        pairs = list(zip([(c.cell_type, c.source) for c in source.cells], [(c.cell_type, c.source) for c in stored.cells]))
+        assert len(source.cells) == len(stored.cells) and all(a == b for a, b in pairs), (
+            f"{path.name} and its .ipynb differ: run jupytext --sync {path.relative_to(ROOT)}"
+        )
+        assert all(not c.get("outputs") for c in stored.cells if c.cell_type == "code"), f"store {path.stem}.ipynb without outputs"
+        assert sum(c.cell_type == "markdown" for c in source.cells) >= 3, f"{path.name} explains itself in prose"
 
 
 def test_there_is_a_quickstart():
-    assert any(p.name == "01_quickstart.ipynb" for p in NOTEBOOKS)
+    assert any(p.name == "01_quickstart.py" for p in NOTEBOOKS) and len(NOTEBOOKS) == 6

@@ -1,0 +1,116 @@
+"""The documentation site: built by ``make docs``'s command in quick mode, its notebooks executed once, and opened in Chromium.
+
+The build executes every notebook (at the reduced size, ``AIF_CMAB_QUICK=1``) through myst-nb's
+jupyter-cache, the one execution that ``make test`` runs: this test then reads each notebook's
+executed outputs from that cache, and a rebuild with unchanged sources executes nothing. The pages
+are then served on localhost and opened in headless Chromium (Debian's package, driven by
+Playwright through its executable path); screenshots go to ``docs/_build/screenshots/``.
+"""
+
+import functools
+import http.server
+import os
+import shutil
+import subprocess
+import threading
+
+import jupytext
+import pytest
+
+from helpers import ROOT
+
+pytestmark = pytest.mark.slow
+
+DOCS = ROOT / "docs"
+HTML = DOCS / "_build" / "html"
+SCREENSHOTS = DOCS / "_build" / "screenshots"
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.py"))
+#: The pages opened in the browser: the landing page, one API page with mathematics, one notebook with figures.
+PAGES = {"landing": "index.html", "api": "api/backends.html", "notebook": "notebooks/01_quickstart.html"}
+
+
+def build_site() -> subprocess.CompletedProcess:
+    """``make docs`` (quick mode): sphinx-build with warnings as errors, notebooks through the shared cache."""
+    return subprocess.run(["make", "-s", "docs"], cwd=ROOT, capture_output=True, text=True, timeout=3000)
+
+
+def chromium_path() -> str | None:
+    """Debian's Chromium, or ``$AIF_CMAB_CHROMIUM``."""
+    for candidate in (os.environ.get("AIF_CMAB_CHROMIUM"), "chromium", "chromium-browser"):
+        if candidate and shutil.which(candidate):
+            return shutil.which(candidate)
+    return None
+
+
+@pytest.fixture(scope="module")
+def site():
+    done = build_site()
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    warnings = [line for line in done.stderr.splitlines() if "WARNING" in line and "IPKernelApp" not in line]
+    assert not warnings, "\n".join(warnings)
+    return HTML
+
+
+def executed_notebook(path):
+    """The cached execution of the notebook source ``path`` (KeyError when the build did not execute it)."""
+    from jupyter_cache import get_cache
+
+    cache = get_cache(os.environ.get("AIF_CMAB_NB_CACHE", str(ROOT / ".jupyter_cache" / "quick")))
+    record = cache.match_cache_notebook(jupytext.read(path))
+    return cache.get_cache_bundle(record.pk).nb
+
+
+def test_the_site_builds_runs_every_notebook_once_and_renders_in_chromium(site):
+    # every notebook ran without an error output, and the figures it draws are in its page
+    for path in NOTEBOOKS:
+        nb = executed_notebook(path)
+        outputs = [o for cell in nb.cells if cell.cell_type == "code" for o in cell.outputs]
+        assert not [o for o in outputs if o.output_type == "error"], path.name
+        assert (site / "notebooks" / f"{path.stem}.html").exists(), path.stem
+    assert (site / "searchindex.js").stat().st_size > 10_000
+    assert (site / "_static" / "mathjax" / "tex-chtml.js").exists()  # MathJax is served from the site
+    for page in ("index.html", "api/backends.html", "notebooks/01_quickstart.html", "design.html"):
+        html = (site / page).read_text()
+        assert "cdn.jsdelivr" not in html and "unpkg.com" not in html and "googleapis" not in html, page
+
+    browser = chromium_path()
+    if browser is None:
+        pytest.skip("no Chromium: install Debian's package (apt-get install chromium) or set AIF_CMAB_CHROMIUM to a Chromium binary")
+    from playwright.sync_api import sync_playwright
+
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(site))
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    base = f"http://127.0.0.1:{server.server_address[1]}/"
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    try:
+        with sync_playwright() as p:
+            chrome = p.chromium.launch(executable_path=browser, args=["--no-sandbox"])
+            for name, page_path in PAGES.items():
+                page = chrome.new_page(viewport={"width": 1280, "height": 900})
+                errors = []
+                page.on("console", lambda msg, errors=errors: errors.append(msg.text) if msg.type == "error" else None)
+                page.on("pageerror", lambda err, errors=errors: errors.append(str(err)))
+                page.goto(base + page_path, wait_until="networkidle")
+                if name != "landing" or page.locator("mjx-container").count() == 0:
+                    page.wait_for_selector("mjx-container", timeout=30_000)  # MathJax typeset the equations
+                assert page.locator("mjx-container").count() > 0, name
+                widths = page.eval_on_selector_all("img", "imgs => imgs.map(i => i.naturalWidth)")
+                assert all(w > 0 for w in widths), (name, widths)  # every image loaded
+                if name == "landing":
+                    assert widths, "the landing page shows a figure"
+                if name == "notebook":  # the figures the notebook drew are in its page, and loaded
+                    drawn = page.eval_on_selector_all(".cell_output img", "imgs => imgs.map(i => i.naturalWidth)")
+                    assert drawn and min(drawn) > 0, drawn
+                page.screenshot(path=str(SCREENSHOTS / f"{name}.png"), full_page=name == "notebook")  # the notebook with its figure
+                assert not errors, (name, errors)
+                page.close()
+            chrome.close()
+    finally:
+        server.shutdown()
+
+
+def test_a_missing_browser_is_found_missing(monkeypatch):
+    monkeypatch.setenv("PATH", "")
+    monkeypatch.delenv("AIF_CMAB_CHROMIUM", raising=False)
+    assert chromium_path() is None
