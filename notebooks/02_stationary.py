@@ -44,6 +44,15 @@ FIGS.mkdir(exist_ok=True)
 # %% [markdown]
 # ## Run the scenario's policies on the default instance
 # The paper's six, and IDS and Bayes-UCB on the same beliefs. All policies see the same pixel draws (common random numbers), so differences between them are paired. The table is the paper's **realised regret** (the best-fit oracle's reward minus the policy's); `final_regret_table(ds, "site_regret")` gives the site regret of eq. 2 and `"cumulative_regret"` the contextual pseudo-regret.
+#
+# With $\psi_k = \frac{1}{|P_k|}\sum_{x \in P_k} \mathrm{softmax}(\tilde x^\top \Theta^*_k)_{f_p}$ the mean probability
+# that site $k$ shows the preferred label $f_p$, $r_t$ the policy's reward (1 when the sampled pixel is $f_p$) and
+# $r^*_t$ the oracle's on the same draws,
+#
+# $$
+# \text{realised regret}_T = \sum_{t \le T} (r^*_t - r_t), \qquad
+# \text{site regret}_T = T \max_k \psi_k - \sum_k N_T(k)\, \psi_k \quad \text{(eq. 2)}.
+# $$
 
 # %%
 ds = run_scenario(spec, n_runs=3 if QUICK else spec.n_runs, n_steps=12 if QUICK else None, progress=not QUICK)

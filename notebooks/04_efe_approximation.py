@@ -48,7 +48,17 @@ jax.config.update("jax_enable_x64", True)
 
 # %% [markdown]
 # ## One arm, one context: the five approximations side by side
-# A belief after a few observations, the logits' Gaussian at one context, and the two integrals every approximation computes: the predictive q(o) and the ambiguity (expected entropy).
+# A belief after a few observations, the logits' Gaussian at one context, and the two integrals every approximation computes: the predictive q(o) and the ambiguity (expected entropy). With $z = \tilde x^\top \Theta \sim \mathcal N(m, S)$ the logits' Gaussian,
+#
+# $$
+# q(o) = \mathbb{E}_{z}\big[\mathrm{softmax}(z)_o\big], \qquad
+# \text{ambiguity} = \mathbb{E}_{z}\Big[-\sum_o \mathrm{softmax}(z)_o \log \mathrm{softmax}(z)_o\Big],
+# \qquad G = \mathrm{KL}\big[q \,\|\, p_{\text{pref}}\big] + \text{ambiguity}.
+# $$
+#
+# Monte Carlo averages over draws of $z$; the unscented rule over $2F + 1$ sigma points; probit uses MacKay's
+# $q(o) \approx \mathrm{softmax}\big(m / \sqrt{1 + \pi\, \mathrm{diag}(S) / 8}\big)_o$; the Laplace bridge matches a Dirichlet;
+# the paper's Laplace rule takes each outcome's Laplace evidence.
 
 # %%
 from bandits.efe import METHODS, expected_free_energy

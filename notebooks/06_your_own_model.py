@@ -18,7 +18,7 @@
 #
 # The framework runs any NumPyro program that follows the **arm-model contract** (`models/contract.py`): a program `program(contexts, outcomes=None, *, mask=None, n_outcomes, **hyperparameters)` with an observed site `"outcome"` wrapped in `numpyro.handlers.mask`, plus three facts: which sites are latent, how an arm's parameter comes from them (`arm_params`), and the outcome logits of a parameter at a context (`logits`). The batch back-ends (batch Laplace, NUTS, SVI) read the log density from the program alone; the predictive interface, the EFE policy, Thompson sampling, the runner and the `Agent` work from the facts.
 #
-# Here we write a softmax arm with a **heavy-tailed Student-t prior** on its weights (a few large spectral weights are plausible, most are small), register it, run the dynamic scenario with it next to the paper's Gaussian-prior arm, and drive an `Agent` with it. The last section checks the back-ends and EFE approximations against the Dirichlet arm's closed form.
+# Here we write a softmax arm with a **heavy-tailed Student-t prior** on every entry of $\Theta$ (weights and bias), $\Theta_{cf} \sim t_\nu(0, s)$, with $p(o \mid \Theta, x) = \mathrm{softmax}(\tilde x^\top \Theta)_o$ (a few large spectral weights are plausible, most are small), register it, run the dynamic scenario with it next to the paper's Gaussian-prior arm, and drive an `Agent` with it. The last section checks the back-ends and EFE approximations against the Dirichlet arm's closed form.
 
 # %%
 import os
@@ -134,7 +134,13 @@ print("counts", agent.counts, "reloaded counts", Agent.load(path).counts)
 
 # %% [markdown]
 # ## The exact oracle: a Dirichlet arm
-# `dirichlet_arm` is non-contextual, `p ~ Dir(alpha)`, so its posterior `Dir(alpha + n)` and its EFE are known in closed form. Every back-end and every EFE approximation against it:
+# `dirichlet_arm` is non-contextual, `p ~ Dir(alpha)`, so its posterior `Dir(alpha + n)` and its EFE are known in closed form. With $a = \alpha + n$ and $a_0 = \sum_o a_o$, $q(o) = a_o / a_0$ and the expected entropy is
+#
+# $$
+# \mathbb{E}\,\mathrm{H}[p] = \psi(a_0 + 1) - \sum_o \frac{a_o}{a_0}\, \psi(a_o + 1),
+# $$
+#
+# ($\psi$ the digamma function), so $G = \mathrm{KL}[q \,\|\, p_{\text{pref}}] + \mathbb{E}\,\mathrm{H}[p]$ exactly. Every back-end and every EFE approximation against it:
 
 # %%
 from bandits.efe import METHODS, expected_free_energy

@@ -12,6 +12,7 @@ import http.server
 import os
 import shutil
 import subprocess
+import sys
 import threading
 
 import jupytext
@@ -114,3 +115,20 @@ def test_a_missing_browser_is_found_missing(monkeypatch):
     monkeypatch.setenv("PATH", "")
     monkeypatch.delenv("AIF_CMAB_CHROMIUM", raising=False)
     assert chromium_path() is None
+
+
+def test_a_notebook_that_raises_fails_the_build_naming_the_notebook_and_the_cell(tmp_path):
+    """With the site's notebook settings (read from docs/conf.py), a raising cell stops the build and is named."""
+    import runpy
+
+    settings = {k: v for k, v in runpy.run_path(str(DOCS / "conf.py")).items() if k.startswith("nb_")}
+    settings["nb_execution_cache_path"] = str(tmp_path / "cache")
+    conf = 'extensions = ["myst_nb"]\nexclude_patterns = ["_build", "conf.py"]\n' + "".join(f"{k} = {v!r}\n" for k, v in settings.items())
+    (tmp_path / "conf.py").write_text(conf)
+    (tmp_path / "index.md").write_text("# Index\n\n```{toctree}\nbroken\n```\n")
+    (tmp_path / "broken.py").write_text('# %% [markdown]\n# # Broken\n\n# %%\nx = 1\n\n# %%\nraise ValueError("boom in the second cell")\n')
+    sphinx = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(tmp_path), str(tmp_path / "_build")]
+    done = subprocess.run(sphinx, capture_output=True, text=True, timeout=600)
+    assert done.returncode != 0
+    assert "broken.py: WARNING: Executing notebook failed" in done.stderr
+    assert 'raise ValueError("boom in the second cell")' in done.stderr
