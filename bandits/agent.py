@@ -19,15 +19,12 @@ from bandits.netcdf import check_format, format_stamp
 from bandits.policies import POLICIES, make_policy
 from bandits.policies.base import decision_view, uses_truth
 from bandits.preferences import target_preference, validate_preference
-from inference.arms import arm_beliefs
+from inference.arms import INIT_STREAM, arm_beliefs
 from inference.backends import fallback_backend
 from inference.backends.base import info_dict
 from inference.history import DEFAULT_BUCKET, fit_histories
 from inference.validation import check_context, check_count, check_index, check_outcome, check_seed
 from models import check_precision, code_outcome, computing_in, get_model, with_precision
-
-#: The ``fold_in`` tag of the initial state's key (update ``n`` folds in ``n``, far below it).
-_INIT_STREAM = 2**31 - 1
 
 
 def _policy_name(policy) -> str:
@@ -167,7 +164,7 @@ class Agent:
             **self.backend_options,
         )
         self.counts = np.zeros(n_arms, dtype=np.int64)
-        self.state = self._fit_histories(self._arms.init(self._key(_INIT_STREAM)), 0)
+        self.state = self._fit_histories(self._arms.init(self._key(INIT_STREAM)), 0)
         self.last_update_info: dict = {}
         self.reward_sums = np.zeros(n_arms)
         self.label_counts = np.zeros((self.n_arms, self.n_outcomes), dtype=np.int64)
@@ -178,7 +175,7 @@ class Agent:
         self._beliefs = jax.jit(self._arms.beliefs)
 
     def _key(self, stream: int) -> jax.Array:
-        """Key ``stream`` of the agent's seed: update ``n`` uses stream ``n``, the initial state :data:`_INIT_STREAM`."""
+        """Key ``stream`` of the agent's seed: update ``n`` uses stream ``n``, the initial state :data:`inference.arms.INIT_STREAM`."""
         return jax.random.fold_in(jax.random.PRNGKey(self.seed), stream)
 
     def _fit_histories(self, state, arm: int):
@@ -427,8 +424,7 @@ class Agent:
                 raise ValueError(f"{path}: state variable {name} has shape {value.shape}, expected {leaf.ndim} axes like {leaf.shape}")
             if np.issubdtype(value.dtype, np.floating) and not np.all(np.isfinite(value)):
                 raise ValueError(f"{path}: state variable {name} holds NaN or infinite values")
-            with computing_in(agent.precision):
-                loaded.append(jnp.asarray(value.astype(leaf.dtype)))
+            loaded.append(value.astype(leaf.dtype))
         k, f = agent.n_arms, agent.n_outcomes
         arrays = {"counts": (k,), "reward_sums": (k,), "label_counts": (k, f)}
         for name, shape in arrays.items():
@@ -438,7 +434,8 @@ class Agent:
                     raise ValueError(f"{path}: {name} must be {shape} non-negative and finite, got shape {value.shape}")
         if not np.all(ds["counts"].values == np.round(ds["counts"].values)):
             raise ValueError(f"{path}: counts must be integers")
-        agent.state = jax.tree.unflatten(treedef, loaded)
+        with computing_in(agent.precision):
+            agent.state = jax.tree.unflatten(treedef, [jnp.asarray(v) for v in loaded])
         agent.counts = ds["counts"].values.astype(np.int64)
         agent.reward_sums = ds["reward_sums"].values.astype(float)
         if "label_counts" in ds:

@@ -53,12 +53,12 @@ from tqdm.auto import tqdm
 from bandits.efe import METHODS, all_arms_efe
 from bandits.netcdf import check_format, format_stamp
 from bandits.policies import ActiveInference
-from inference.arms import starting_belief
+from inference.arms import param_belief, starting_belief
 from inference.backends import backend_spec, build_backend, check_backend, default_backend, keeps_history
 from inference.backends.nuts import run_nuts
 from inference.belief import GaussianBelief, SampleBelief
 from inference.history import History
-from inference.outcome_integrals import approximation_options, get_integrals, moments_from_draws
+from inference.outcome_integrals import get_integrals, moments_from_draws, sample_count
 from inference.predictive import draws_logits
 from inference.validation import check_count
 from models import code_outcome, code_preference, get_model, with_precision
@@ -252,9 +252,9 @@ def analysis_spec(
 def latent_belief(spec, key, dtype):
     """``belief -> what the policies see`` for the analysis' model: the belief itself, or each arm's parameter
     from ``BELIEF_DRAWS`` draws ``eps`` of ``key`` (:func:`inference.arms.param_belief`)."""
-    _, to_belief = starting_belief(spec.flat, spec.model, spec.n_features, spec.hyperparameters, dtype)
-    if to_belief is None:
+    if spec.model.gaussian_prior:
         return lambda belief: belief
+    to_belief = param_belief(spec.flat, spec.model)
     eps = jax.random.normal(key, (BELIEF_DRAWS, spec.flat.dim), dtype)
     return lambda belief: to_belief(belief, eps)
 
@@ -454,8 +454,7 @@ def efe_grid(inputs: Inputs, instance, config: AnalysisConfig, key_fit, key_efe,
             n_outcomes=instance.n_outcomes,
         )
         for j, approx in enumerate(config.approximations):
-            mc_options = {"n_samples": config.n_samples} if "n_samples" in approximation_options(approx) else {}
-            integrals = get_integrals(approx, **mc_options)
+            integrals = get_integrals(approx, **sample_count(approx, config.n_samples))
             fn = jax.jit(jax.vmap(lambda k, b, x, lp: all_arms_efe(integrals, k, b, x, lp)))
             keys = jax.random.split(jax.random.fold_in(key_efe, j), n_states)
             efe = fn(keys, beliefs, inputs.contexts, inputs.log_pref)

@@ -32,7 +32,7 @@ from tqdm.auto import tqdm
 from bandits.environment import EnvironmentArrays, StepDraw, check_mode, draw_experiment
 from bandits.instance import BanditInstance
 from bandits.policies.base import PolicyInfo, decision_view
-from inference.arms import ArmBeliefs, arm_beliefs
+from inference.arms import INIT_STREAM, ArmBeliefs, arm_beliefs
 from inference.backends import batch_backends, check_backend, keeps_history
 from inference.backends.base import info_dict
 from inference.history import DEFAULT_BUCKET, fit_histories, history_length
@@ -201,11 +201,7 @@ def initial_state_keys(key: jax.Array, n_runs: int) -> jax.Array:
     The same for every policy of an experiment (common random numbers), so NUTS's
     stand-in prior draws and a general model's ``eps`` match across policies.
     """
-    return jax.random.split(jax.random.fold_in(key, _INIT_STREAM), n_runs)
-
-
-#: The ``fold_in`` tag of the initial states' keys (the steps' keys are folded from the run keys instead).
-_INIT_STREAM = 0x5EED
+    return jax.random.split(jax.random.fold_in(key, INIT_STREAM), n_runs)
 
 
 def simulate_policy(

@@ -32,6 +32,10 @@ from inference.backends import Backend, backend_spec, build_backend
 from inference.belief import GaussianBelief, LatentBelief, SampleBelief, is_draws, prior_belief
 from models import get_model
 
+#: The ``fold_in`` tag of the key that starts the beliefs (``ArmBeliefs.init``), apart from the per-step
+#: keys (the runner folds the step index t < T into each run's key, the Agent its update count).
+INIT_STREAM = 2**31 - 1
+
 
 class LatentDrawsState(NamedTuple):
     """The state of a general model under a batch back-end: the back-end's state and its fixed normal draws ``eps``.
@@ -137,13 +141,16 @@ def arm_beliefs(
         prior = prior_belief(n_features, n_out, prior_mean=prior_mean, prior_var=prior_var, n_arms=n_arms, dtype=dtype)
         return _per_arm(base, prior, model, n_out, None)
     prior, to_belief = starting_belief(spec.flat, model, n_features, spec.hyperparameters, dtype)
-    if not model.pooled:
+    if model.pooled:
+        arms = _joint(base, prior, model, n_out, int(capacity))
+    else:
         stacked = jax.tree.map(lambda a: jnp.broadcast_to(a, (n_arms,) + a.shape), prior)
         arms = _per_arm(base, stacked, model, n_out, int(capacity))
-        to_belief, eps_shape = to_belief and jax.vmap(to_belief), (n_arms, belief_draws, spec.flat.dim)
-    else:
-        arms, eps_shape = _joint(base, prior, model, n_out, int(capacity)), (belief_draws, spec.flat.dim)
-    return arms if to_belief is None else with_latent_draws(arms, to_belief, eps_shape, dtype)
+    if to_belief is None:
+        return arms
+    if model.pooled:
+        return with_latent_draws(arms, to_belief, (belief_draws, spec.flat.dim), dtype)
+    return with_latent_draws(arms, jax.vmap(to_belief), (n_arms, belief_draws, spec.flat.dim), dtype)
 
 
 def starting_belief(flat, model, n_features: int, hyperparameters: dict, dtype):

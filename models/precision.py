@@ -49,14 +49,15 @@ def with_precision(function):
     The wrapped function must have a ``precision`` parameter; a method may
     instead read ``self.precision`` (set it before the first decorated call).
     """
-    parameters = inspect.signature(function).parameters
+    signature = inspect.signature(function)
+    parameters = signature.parameters
     if "precision" not in parameters and "self" not in parameters:
         raise TypeError(f"{function.__qualname__} has no precision parameter")
 
     @functools.wraps(function)
     def wrapped(*args, **kwargs):
         if "precision" in parameters:
-            bound = inspect.signature(function).bind_partial(*args, **kwargs)
+            bound = signature.bind_partial(*args, **kwargs)
             precision = bound.arguments.get("precision", parameters["precision"].default)
         else:
             precision = getattr(args[0], "precision", "float64")

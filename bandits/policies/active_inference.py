@@ -11,7 +11,7 @@ import jax.numpy as jnp
 
 from bandits.efe import METHODS, all_arms_efe
 from bandits.policies.base import DecisionView, PolicyInfo, sample_arm, traced_hyperparameters
-from inference.outcome_integrals import OutcomeIntegrals, approximation_options, get_integrals
+from inference.outcome_integrals import OutcomeIntegrals, get_integrals, sample_count
 
 
 @traced_hyperparameters("gamma")
@@ -41,7 +41,6 @@ class ActiveInference:
     n_samples: int = 1024
     integrals: OutcomeIntegrals = field(init=False, repr=False, compare=False)
     uses_belief = True
-    uses_truth = False
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -50,8 +49,7 @@ class ActiveInference:
             raise ValueError(f"gamma must be positive, got {self.gamma}")
         if self.n_samples <= 0:
             raise ValueError(f"n_samples must be positive, got {self.n_samples}")
-        options = {"n_samples": self.n_samples} if "n_samples" in approximation_options(self.method) else {}
-        object.__setattr__(self, "integrals", get_integrals(self.method, **options))
+        object.__setattr__(self, "integrals", get_integrals(self.method, **sample_count(self.method, self.n_samples)))
 
     def select(self, key, view: DecisionView):
         """Sample an arm from ``softmax(-gamma G)``, ``G`` the EFE of every arm under :attr:`integrals`; info holds G, risk, ambiguity."""

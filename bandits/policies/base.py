@@ -36,7 +36,7 @@ class Policy(Protocol):
     """What the runner and the Agent need of a policy (see the module docstring)."""
 
     uses_belief: ClassVar[bool]
-    uses_truth: ClassVar[bool]
+    uses_truth: ClassVar[bool]  # optional: a policy that does not say is taken not to (uses_truth())
 
     def select(self, key: Array, view: "DecisionView") -> tuple[Array, "PolicyInfo"]:
         """Choose an arm from ``view``; return it and the step's :class:`PolicyInfo`."""

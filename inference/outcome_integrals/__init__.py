@@ -36,6 +36,16 @@ def approximation_options(name: str) -> tuple[str, ...]:
     return tuple(inspect.signature(APPROXIMATIONS[name]).parameters)
 
 
+def sample_count(name: str, n_samples: int) -> dict:
+    """``{"n_samples": n_samples}`` when the approximation ``name`` draws samples (``mc``), else ``{}``.
+
+    For a caller with one sample count for whichever approximation it is given
+    (the ``aif`` policy, the EFE analysis); :func:`get_integrals` itself refuses
+    an option the named approximation does not take.
+    """
+    return {"n_samples": n_samples} if "n_samples" in approximation_options(name) else {}
+
+
 def get_integrals(name: str, **options) -> OutcomeIntegrals:
     """Build the approximation called ``name``.
 
@@ -77,6 +87,7 @@ __all__ = [
     "laplace_bridge",
     "laplace_moments",
     "moments_from_draws",
+    "sample_count",
     "monte_carlo",
     "probit",
     "unscented",

@@ -75,6 +75,8 @@ def test_the_site_builds_runs_every_notebook_once_and_renders_in_chromium(site):
         assert "cdn.jsdelivr" not in html and "unpkg.com" not in html and "googleapis" not in html, page
 
     browser = chromium_path()
+    if browser is None and os.environ.get("AIF_CMAB_REQUIRE_BROWSER") == "1":  # CI (.ci/run) never skips
+        pytest.fail("no Chromium, and AIF_CMAB_REQUIRE_BROWSER=1: install Debian's package (apt-get install chromium)")
     if browser is None:
         pytest.skip("no Chromium: install Debian's package (apt-get install chromium) or set AIF_CMAB_CHROMIUM to a Chromium binary")
     from playwright.sync_api import sync_playwright
