@@ -18,13 +18,22 @@ steps in the dual variable ``a``:
 
 solved through the symmetric positive definite ``B = I + L^T H L`` (``I + H S``
 is similar to ``B``), damped by an Armijo backtracking line search on ``ell``
-over the step sizes ``1, 1/2, ..., 2^-11`` (all evaluated at once: each costs
-one log-sum-exp). Within round-off of the mode, where ``ell`` cannot tell steps
-apart, the full step is taken. Plain full-step Newton oscillates under the
-paper's wide prior. ``r`` is the gradient of ``ell`` in ``z``, so the loop stops
-when ``max |r| < tol``. The start is the best point of the same search along
-the fixed-point direction, ``a_0 = t (e_o - softmax(m))``, with ``t`` down to
-``2^-15``: the full fixed-point step overshoots badly when ``S`` is large.
+over the step sizes ``1, 1/2, ..., 2^-11``: the largest that passes is taken.
+Along a direction the quadratic term is a polynomial in ``t``,
+
+.. math::
+
+    (a + t\\,\\Delta a)^T (z - m + t\\,\\Delta z)
+      = a^T (z - m) + t \\left[\\Delta a^T (z - m) + a^T \\Delta z\\right] + t^2\\, \\Delta a^T \\Delta z,
+
+so each trial step costs one log-sum-exp, and the search stops at the first
+step that passes (usually the full one). Within round-off of the mode, where
+``ell`` cannot tell steps apart, the full step is taken. Plain full-step
+Newton oscillates under the paper's wide prior. ``r`` is the gradient of
+``ell`` in ``z``, so the loop stops when ``max |r| < tol``. The start is the
+best of the step sizes ``1, ..., 2^-15`` along the fixed-point direction,
+``a_0 = t (e_o - softmax(m))`` (all evaluated at once): the full fixed-point
+step overshoots badly when ``S`` is large.
 
 At the mode, with ``g = e_o - p(z^*)`` and ``R = chol(B)``:
 
@@ -44,9 +53,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 from jax import Array
-from jax.scipy.linalg import cho_solve, solve_triangular
 
 from inference.logit_space import LogitGaussian
+from inference.triangular import back_substitution_transposed, forward_substitution, lower_inverse_sq_norm
 
 #: Step sizes tried by the line search, largest first.
 _STEPS = 0.5 ** jnp.arange(12.0)
@@ -87,21 +96,31 @@ def default_tolerance(dtype) -> float:
 
 def _objective(z: Array, a: Array, m: Array, outcome: Array) -> Array:
     """``ell`` at ``z = m + S a``: uses ``(z - m)^T S^{-1} (z - m) = a . (z - m)``."""
-    return jax.nn.log_softmax(z)[outcome] - 0.5 * jnp.dot(a, z - m)
+    return z[outcome] - jax.nn.logsumexp(z) - 0.5 * jnp.dot(a, z - m)
 
 
-def _factor(logit: LogitGaussian, p: Array) -> Array:
-    """``chol(B)`` with ``B = I + L^T H L`` and ``H = diag(p) - p p^T``."""
-    chol = logit.chol
-    lh = chol.T * p - jnp.outer(chol.T @ p, p)  # L^T H
-    b = jnp.eye(p.shape[0], dtype=p.dtype) + lh @ chol
-    return jnp.linalg.cholesky(0.5 * (b + b.T))
+def row_outer_products(chol: Array) -> Array:
+    """``O[f] = l_f l_f^T`` for the rows ``l_f`` of ``L``: ``L^T diag(p) L = sum_f p_f O[f]``.
+
+    Formed once per arm (shared by its F outcomes and every Newton iteration),
+    it turns the ``F x F`` product ``L^T diag(p) L`` of each outcome into one
+    contraction over ``f``.
+    """
+    return chol[:, :, None] * chol[:, None, :]
 
 
-def _newton_direction(logit: LogitGaussian, p: Array, r: Array) -> Array:
-    """Solve ``(I + H S) da = r`` as ``da = L^{-T} B^{-1} L^T r``."""
-    w = cho_solve((_factor(logit, p), True), logit.chol.T @ r)
-    return solve_triangular(logit.chol.T, w, lower=False)
+def _factor(logit: LogitGaussian, outer: Array, p: Array) -> Array:
+    """``chol(B)`` with ``B = I + L^T H L = I + sum_f p_f O[f] - (L^T p)(L^T p)^T``."""
+    u = logit.chol.T @ p
+    b = jnp.eye(p.shape[0], dtype=p.dtype) + jnp.tensordot(p, outer, axes=1) - jnp.outer(u, u)
+    return jax.lax.linalg.cholesky(0.5 * (b + b.T), symmetrize_input=False)
+
+
+def _newton_direction(logit: LogitGaussian, outer: Array, p: Array, r: Array) -> Array:
+    """Solve ``(I + H S) da = r`` as ``da = L^{-T} R^{-T} R^{-1} L^T r`` with ``R = chol(B)``."""
+    chol_b = _factor(logit, outer, p)
+    w = back_substitution_transposed(chol_b, forward_substitution(chol_b, logit.chol.T @ r))
+    return back_substitution_transposed(logit.chol, w)
 
 
 def solve_outcome(logit: LogitGaussian, outcome: Array, *, tol: float | None = None, max_iter: int = 50) -> OutcomeLaplace:
@@ -125,6 +144,7 @@ def solve_outcome(logit: LogitGaussian, outcome: Array, *, tol: float | None = N
     tol = default_tolerance(m.dtype) if tol is None else tol
     e_o = jax.nn.one_hot(outcome, n_out, dtype=m.dtype)
     steps = _STEPS.astype(m.dtype)
+    outer = row_outer_products(logit.chol)
     eps = jnp.finfo(m.dtype).eps
 
     def residual(a, z):
@@ -134,41 +154,55 @@ def solve_outcome(logit: LogitGaussian, outcome: Array, *, tol: float | None = N
         _, _, res, it = carry
         return (jnp.max(jnp.abs(res)) > tol) & (it < max_iter)
 
-    def trials(a, z, da, dz, candidates):
-        """``ell`` at ``a + t da`` for every candidate step ``t`` (one log-sum-exp each)."""
-        trial_z = z[None, :] + candidates[:, None] * dz[None, :]
-        trial_a = a[None, :] + candidates[:, None] * da[None, :]
-        return jax.vmap(_objective, in_axes=(0, 0, None, None))(trial_z, trial_a, m, outcome)
+    def along(a, z, da, dz):
+        """``t -> ell(a + t da)``, the quadratic term in closed form (one log-sum-exp per ``t``)."""
+        q0, q1, q2 = jnp.dot(a, z - m), jnp.dot(da, z - m) + jnp.dot(a, dz), jnp.dot(da, dz)
+        z_o, dz_o = jnp.dot(e_o, z), jnp.dot(e_o, dz)
+
+        def ell(t):
+            t_ = t[..., None]
+            return z_o + t * dz_o - jax.nn.logsumexp(z + t_ * dz, axis=-1) - 0.5 * (q0 + t * (q1 + t * q2))
+
+        return ell
 
     def body(carry):
         a, z, res, it = carry
-        da = _newton_direction(logit, jax.nn.softmax(z), res)
+        da = _newton_direction(logit, outer, jax.nn.softmax(z), res)
         dz = s @ da
         ell0 = _objective(z, a, m, outcome)
         gain = jnp.dot(res, dz)  # predicted increase of ell for the full step
-        ok = trials(a, z, da, dz, steps) >= ell0 + _ARMIJO * steps * gain
-        # Within round-off of the mode ell cannot tell steps apart: take the full step.
-        ok = ok.at[0].set(ok[0] | (gain <= _ROUNDOFF * eps * (1.0 + jnp.abs(ell0))))
-        t = jnp.where(jnp.any(ok), steps[jnp.argmax(ok)], steps[-1])
+        ell = along(a, z, da, dz)
+
+        def armijo(k):
+            return ell(steps[k]) >= ell0 + _ARMIJO * steps[k] * gain
+
+        # Backtrack from the full step; within round-off of the mode ell cannot tell
+        # steps apart, so the full step is taken there. No step passing: the smallest.
+        first = armijo(0) | (gain <= _ROUNDOFF * eps * (1.0 + jnp.abs(ell0)))
+        k, _ = jax.lax.while_loop(
+            lambda c: ~c[1] & (c[0] < steps.shape[0] - 1),
+            lambda c: (c[0] + 1, armijo(c[0] + 1)),
+            (jnp.asarray(0), first),
+        )
+        t = steps[k]
         a_new, z_new = a + t * da, z + t * dz
         return a_new, z_new, residual(a_new, z_new), it + 1
 
     da0 = e_o - jax.nn.softmax(m)
     start_steps = _START_STEPS.astype(m.dtype)
-    t0 = start_steps[jnp.argmax(trials(jnp.zeros_like(m), m, da0, s @ da0, start_steps))]
+    t0 = start_steps[jnp.argmax(along(jnp.zeros_like(m), m, da0, s @ da0)(start_steps))]
     a0 = t0 * da0
     z0 = m + s @ a0
     a, z, res, n_iter = jax.lax.while_loop(cond, body, (a0, z0, residual(a0, z0), jnp.asarray(0)))
 
     p = jax.nn.softmax(z)
     g = e_o - p
-    chol_b = _factor(logit, p)
+    chol_b = _factor(logit, outer, p)
     h = jnp.diag(p) - jnp.outer(p, p)
-    v = solve_triangular(chol_b, logit.chol.T @ h, lower=True)  # R^{-1} L^T H
+    v = jax.vmap(forward_substitution, in_axes=(None, 1), out_axes=1)(chol_b, logit.chol.T @ h)  # R^{-1} L^T H
     weight = h - v.T @ v  # (I + H S)^{-1} H, by Woodbury
     log_det = 2.0 * jnp.sum(jnp.log(jnp.diag(chol_b)))
-    chol_b_inv = solve_triangular(chol_b, jnp.eye(n_out, dtype=m.dtype), lower=True)
-    trace_inv = jnp.sum(chol_b_inv**2)  # tr(B^{-1}) = tr((I + H S)^{-1})
+    trace_inv = lower_inverse_sq_norm(chol_b)  # tr(B^{-1}) = tr((I + H S)^{-1}) = ||R^{-1}||_F^2
     quad = g @ s @ g
     log_evidence = jax.nn.log_softmax(z)[outcome] - 0.5 * quad - 0.5 * log_det
     kl = 0.5 * (trace_inv - n_out + quad + log_det)

@@ -42,11 +42,16 @@ def cross_covariance(belief: GaussianBelief, context: Array) -> Array:
     """``Sigma Phi`` (``D x F``): only the F columns of Sigma that the context touches.
 
     ``(Sigma Phi)[i, g] = sum_d Sigma[i, d F + g] x~_d``.
+
+    Written as a broadcast product and a sum, not an ``einsum``: XLA fuses it
+    into one pass over ``Sigma``, where its CPU dot for a contraction of
+    length C + 1 inside the last axis is about seven times slower at 1,000
+    arms (``aif-cmab bench``).
     """
     n_out = belief.mean.shape[-1] // (context.shape[-1] + 1)
     x_aug = augment(context)
     blocks = jnp.reshape(belief.cov, belief.cov.shape[:-1] + (x_aug.shape[-1], n_out))
-    return jnp.einsum("...idg,...d->...ig", blocks, x_aug)
+    return jnp.sum(blocks * x_aug[..., None, :, None], axis=-2)
 
 
 def project(belief: GaussianBelief, context: Array) -> tuple[LogitGaussian, Array]:
@@ -65,7 +70,7 @@ def project(belief: GaussianBelief, context: Array) -> tuple[LogitGaussian, Arra
     x_aug = augment(context)
     n_out = belief.mean.shape[-1] // x_aug.shape[-1]
     cross = cross_covariance(belief, context)
-    s = jnp.einsum("c,cfg->fg", x_aug, jnp.reshape(cross, (x_aug.shape[-1], n_out, n_out)))
+    s = jnp.sum(jnp.reshape(cross, (x_aug.shape[-1], n_out, n_out)) * x_aug[:, None, None], axis=0)
     s = 0.5 * (s + s.T)
     m = x_aug @ jnp.reshape(belief.mean, (x_aug.shape[-1], n_out))
     return LogitGaussian(m, s, jnp.linalg.cholesky(s)), cross

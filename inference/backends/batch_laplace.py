@@ -88,10 +88,48 @@ def modified_cholesky(hess: Array, log_concave: bool) -> Array:
     return chol
 
 
-def newton_map(flat: FlatModel, history: History, start: Array, *, tol: float, max_iter: int):
-    """Damped Newton for the MAP of ``U``; returns ``(theta, chol(Hessian), max |grad|, iterations)``."""
+def softmax_hessian(flat: FlatModel, history: History):
+    r"""``theta -> Hessian of U`` for a model with the paper's Gaussian prior over the softmax ``Theta``.
+
+    The likelihood depends on ``theta`` only through the logits
+    ``z_n = Phi_n^T theta`` (``Phi_n = x~_n (kron) I_F``), so its Hessian is
+
+    .. math::
+
+        \nabla^2 U(\theta) = \nabla^2 U_0
+          + \sum_{n \in D_k} (\tilde x_n \tilde x_n^T) \otimes \big(\operatorname{diag}(p_n) - p_n p_n^T\big),
+        \qquad p_n = \operatorname{softmax}(z_n),
+
+    one ``(C + 1)^2 x F^2`` product per update instead of the D forward passes
+    of ``jax.hessian``. ``nabla^2 U_0`` is the prior's Hessian, constant for a
+    Gaussian prior; it is read from the program itself (``jax.hessian`` of its
+    potential on a history with no row in use). The tests check the sum against
+    ``jax.hessian`` of the program's potential.
+    """
+    n_aug = history.contexts.shape[-1] + 1
+    n_outcomes = flat.dim // n_aug
+    empty = History(history.contexts[:1], history.outcomes[:1], jnp.zeros((1,), bool), jnp.zeros((), jnp.int32))
+    prior_hessian = jax.hessian(lambda th: flat.potential(th, empty))(jnp.zeros(flat.dim, history.contexts.dtype))
+    x_aug = jnp.concatenate([history.contexts, jnp.ones_like(history.contexts[:, :1])], axis=-1)
+    weights = history.mask[:, None, None] * x_aug[:, :, None] * x_aug[:, None, :]  # (N, C + 1, C + 1)
+
+    def hessian(theta: Array) -> Array:
+        p = jax.nn.softmax(x_aug @ jnp.reshape(theta, (n_aug, n_outcomes)), axis=-1)  # (N, F)
+        curvature = jax.vmap(jnp.diag)(p) - p[:, :, None] * p[:, None, :]  # (N, F, F)
+        blocks = jnp.tensordot(weights, curvature, axes=([0], [0]))  # (C + 1, C + 1, F, F)
+        return prior_hessian + jnp.reshape(jnp.transpose(blocks, (0, 2, 1, 3)), (flat.dim, flat.dim))
+
+    return hessian
+
+
+def newton_map(flat: FlatModel, history: History, start: Array, *, tol: float, max_iter: int, hessian=None):
+    """Damped Newton for the MAP of ``U``; returns ``(theta, chol(Hessian), max |grad|, iterations)``.
+
+    ``hessian`` (``theta -> nabla^2 U``) replaces ``jax.hessian`` of the potential when given.
+    """
     potential = lambda th: flat.potential(th, history)  # noqa: E731
-    grad_fn, hess_fn = jax.grad(potential), jax.hessian(potential)
+    grad_fn = jax.grad(potential)
+    hess_fn = jax.hessian(potential) if hessian is None else hessian
     factor = lambda h: modified_cholesky(h, flat.log_concave)  # noqa: E731
 
     def cond(carry):
@@ -168,7 +206,8 @@ def batch_laplace(spec, *, tol: float | None = None, max_iter: int = 50) -> Back
         dtype = state.mean.dtype
         tolerance = (1e-9 if jnp.finfo(dtype).bits >= 64 else 1e-4) if tol is None else tol
         start = warm_start(flat, hist, state.mean, state.cov)
-        theta, chol, grad_norm, n_iter = newton_map(flat, hist, start, tol=tolerance, max_iter=max_iter)
+        hessian = softmax_hessian(flat, hist) if spec.model.gaussian_prior else None
+        theta, chol, grad_norm, n_iter = newton_map(flat, hist, start, tol=tolerance, max_iter=max_iter, hessian=hessian)
         chol_inv = solve_triangular(chol, jnp.eye(theta.shape[0], dtype=dtype), lower=True)
         cov = chol_inv.T @ chol_inv  # H^{-1} = L^{-T} L^{-1}: one triangular solve, then a product
         info = BatchLaplaceInfo(grad_norm, n_iter.astype(jnp.int32))

@@ -107,6 +107,28 @@ def test_batch_laplace_after_one_observation_is_the_online_laplace(data):
     np.testing.assert_allclose(state.cov, online.cov, atol=1e-9)
 
 
+def test_softmax_hessian_is_the_program_hessian():
+    """The logit-space Hessian equals jax.hessian of the NumPyro potential, at the paper's sizes (C = 8, F = 14)."""
+    from inference.backends.batch_laplace import newton_map, softmax_hessian
+
+    rng = np.random.default_rng(3)
+    c, f, n = 8, 14, 40
+    flat = flat_model("softmax_arm", c, f)
+    hist = empty_history(64, c)  # 24 padding rows stay masked
+    for x, o in zip(rng.normal(size=(n, c)), rng.choice([2, 5, 9], size=n), strict=True):
+        hist = append(hist, jnp.asarray(x), jnp.asarray(o))
+    theta = jnp.asarray(rng.normal(0.5, 1.0, size=flat.dim))
+    expected = jax.hessian(lambda th: flat.potential(th, hist))(theta)
+    got = softmax_hessian(flat, hist)(theta)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-10 * float(jnp.max(jnp.abs(expected))))
+    # and Newton reaches the same MAP and curvature with either Hessian (the back-end's result within 1e-8)
+    start = jnp.full(flat.dim, 0.5)
+    auto = newton_map(flat, hist, start, tol=1e-9, max_iter=50)
+    fast = newton_map(flat, hist, start, tol=1e-9, max_iter=50, hessian=softmax_hessian(flat, hist))
+    np.testing.assert_allclose(fast[0], auto[0], atol=1e-8)
+    np.testing.assert_allclose(fast[1] @ fast[1].T, auto[1] @ auto[1].T, atol=1e-8)
+
+
 #: back-end -> budgets (mean error in ref sd, relative covariance error, KL) against the long NUTS run.
 #: Measured: laplace 0.38, 0.054, 1.43; laplace-batch 0.23, 0.048, 0.45; nuts (400 draws per update)
 #: 0.155, 0.174, 0.140; vi (multivariate guide, 100 warm-started steps per update) 0.060, 0.109, 0.206.
