@@ -2,7 +2,7 @@
 
 (a) one decision of a single agent (K = 10, C = 8, F = 14): the EFE of every
     arm plus the Laplace update of the chosen one, compiled, median of many;
-(b) one full experiment: 6 policies x 100 runs x 150 steps (dynamic scenario),
+(b) one full experiment: the paper's 6 policies x 100 runs x 150 steps (dynamic scenario),
     compilation and run time per policy, then the same in a new process that
     reads its compilations from the persistent cache (the warm time, the
     target's);
@@ -42,6 +42,10 @@ TARGETS = {
     "experiment_s": 20.0,
     "naive_speedup": 1000.0,
 }
+
+#: The six policies of the paper's experiment that the 20 s target of (b) was set for; the
+#: dynamic scenario's later additions (ids, bayes-ucb, the running variants) are not in it.
+PAPER_POLICIES = "aif,ts,ucb,egreedy,softmax,oracle"
 
 #: Wall-time targets (seconds, compilation included) of (f): one 100 x 150 AIF experiment per back-end.
 BACKEND_TARGETS = {"laplace": None, "laplace-batch": 60.0, "vi": 120.0, "nuts": 300.0}
@@ -106,16 +110,16 @@ def bench_decision(repeats: int = 100) -> dict:
     }
 
 
-def bench_experiment(n_runs: int = 100, n_steps: int = 150, progress: bool = False) -> dict:
-    """(b) the six policies on the dynamic scenario, on the paper-size synthetic instance."""
+def bench_experiment(n_runs: int = 100, n_steps: int = 150, progress: bool = False, policies: str = PAPER_POLICIES) -> dict:
+    """(b) the paper's six policies (:data:`PAPER_POLICIES`) on the dynamic scenario, on the paper-size synthetic instance."""
     from evaluation.experiment import run_scenario
 
     t0 = time.perf_counter()
-    ds = run_scenario("dynamic", n_runs=n_runs, n_steps=n_steps, instance=synthetic_instance(0), progress=progress)
+    ds = run_scenario("dynamic", policies=policies, n_runs=n_runs, n_steps=n_steps, instance=synthetic_instance(0), progress=progress)
     wall = time.perf_counter() - t0
     compile_s = {str(p): float(ds["compile_seconds"].sel(policy=p)) for p in ds["policy"].values}
     run_s = {str(p): float(ds["run_seconds"].sel(policy=p)) for p in ds["policy"].values}
-    return {"experiment_s": wall, "runs": n_runs, "steps": n_steps, "compile_s": compile_s, "run_s": run_s}
+    return {"experiment_s": wall, "runs": n_runs, "steps": n_steps, "compile_s": compile_s, "run_s": run_s, "policies": list(compile_s)}
 
 
 def _loop_step_seconds(policy_name: str, n_arms: int, n_features: int, n_outcomes: int, n_runs: int, n_steps: int) -> float:
@@ -294,7 +298,7 @@ def format_table(result: dict) -> str:
         ),
         ("    EFE of all 10 arms alone", f"{d['efe_all_arms_ms']:.2f} ms", ""),
         (
-            f"(b) 6 policies x {e['runs']} runs x {e['steps']} steps, wall",
+            f"(b) {len(e.get('policies', e['compile_s']))} policies x {e['runs']} runs x {e['steps']} steps, wall",
             f"{e['experiment_s']:.1f} s",
             "the cache as it was (cold on a first run); the target is for the warm row below"
             if "experiment_warm" in result
