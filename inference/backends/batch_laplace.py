@@ -37,6 +37,7 @@ from inference.backends.base import Backend, history_sizes
 from inference.belief import GaussianBelief
 from inference.history import History, append, empty_history
 from inference.model_density import FlatModel
+from models.layout import augment
 
 _STEPS = 0.5 ** jnp.arange(12.0)
 _ROUNDOFF = 100.0
@@ -110,7 +111,7 @@ def softmax_hessian(flat: FlatModel, history: History):
     n_outcomes = flat.dim // n_aug
     empty = History(history.contexts[:1], history.outcomes[:1], jnp.zeros((1,), bool), jnp.zeros((), jnp.int32))
     prior_hessian = jax.hessian(lambda th: flat.potential(th, empty))(jnp.zeros(flat.dim, history.contexts.dtype))
-    x_aug = jnp.concatenate([history.contexts, jnp.ones_like(history.contexts[:, :1])], axis=-1)
+    x_aug = augment(history.contexts)
     weights = history.mask[:, None, None] * x_aug[:, :, None] * x_aug[:, None, :]  # (N, C + 1, C + 1)
 
     def hessian(theta: Array) -> Array:
