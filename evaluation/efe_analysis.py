@@ -69,6 +69,9 @@ BELIEF_DRAWS = 512
 #: Reference draws kept per chain in the analysis file (thinned evenly; r_hat and ESS use all of them).
 KEEP_DRAWS = 100
 
+#: The (back-end, approximation) pair the others' regret is compared with: NUTS draws, Monte Carlo EFE.
+REFERENCE_PAIR = ("nuts", "mc")
+
 #: Title of an analysis file (``attrs["title"]``).
 TITLE = "aif-cmab EFE approximation analysis"
 
@@ -485,8 +488,15 @@ def agreement_metrics(G: np.ndarray, G_ref: np.ndarray, gamma: float) -> dict:
     return {"relative_error": rel, "choice_agreement": agree.astype(float), "rank_agreement": rank, "action_kl": kl}
 
 
-def regret_stage(inputs: Inputs, instance, config: AnalysisConfig, bar=None):
-    """Stage 6, regret: a short AIF experiment per (back-end, approximation); ``(final regret (b, a, run), seconds (b, a))``."""
+def regret_stage(scenario, instance, config: AnalysisConfig, bar=None, checkpoint=None, precision: str = "float64"):
+    """Stage 6, regret: an AIF experiment per (back-end, approximation); ``(final regret (b, a, run), seconds (b, a))``.
+
+    Every pair runs ``scenario`` with the same seed, so all see the same draws.
+    With a :class:`~evaluation.analysis_checkpoint.Checkpoint`, a pair stored
+    under the same key is read back instead of run, and each pair run is
+    stored as soon as it ends.
+    """
+    from evaluation.analysis_checkpoint import regret_key
     from evaluation.experiment import run_scenario
 
     n_b, n_a = len(config.backends), len(config.approximations)
@@ -496,52 +506,96 @@ def regret_stage(inputs: Inputs, instance, config: AnalysisConfig, bar=None):
         return regret, seconds
     for i, name in enumerate(config.backends):
         for j, approx in enumerate(config.approximations):
-            if bar is not None:
-                bar.set_postfix_str(f"regret {name}/{approx}")
-            ds = run_scenario(
-                inputs.scenario,
-                policies={"aif": ActiveInference(config.gamma, method=approx, n_samples=config.n_samples)},
-                n_runs=config.regret_runs,
-                n_steps=config.regret_steps,
-                seed=config.seed,
-                backend=name,
-                backend_options=config.runner_options.get(name, {}),
-                instance=instance,
-                progress=False,
-                model=config.model,
-                model_options=config.model_options,
-            )
-            regret[i, j] = ds["cumulative_regret"].isel(step=-1).sel(policy="aif").values
-            seconds[i, j] = float(ds["run_seconds"].sel(policy="aif") + ds["compile_seconds"].sel(policy="aif"))
+            key = regret_key(config, instance, precision, name, approx) if checkpoint is not None else None
+            stored = checkpoint.load_regret(name, approx, key, config.regret_runs) if checkpoint is not None else None
+            if stored is None:
+                if bar is not None:
+                    bar.set_postfix_str(f"regret {name}/{approx}")
+                ds = run_scenario(
+                    scenario,
+                    policies={"aif": ActiveInference(config.gamma, method=approx, n_samples=config.n_samples)},
+                    n_runs=config.regret_runs,
+                    n_steps=config.regret_steps,
+                    seed=config.seed,
+                    backend=name,
+                    backend_options=config.runner_options.get(name, {}),
+                    instance=instance,
+                    progress=False,
+                    model=config.model,
+                    model_options=config.model_options,
+                )
+                stored = (
+                    ds["cumulative_regret"].isel(step=-1).sel(policy="aif").values,
+                    float(ds["run_seconds"].sel(policy="aif") + ds["compile_seconds"].sel(policy="aif")),
+                )
+                if checkpoint is not None:
+                    checkpoint.save_regret(name, approx, key, *stored)
+            regret[i, j], seconds[i, j] = stored
             if bar is not None:
                 bar.update(1)
     return regret, seconds
 
 
 @with_precision
-def analyze_efe(instance, config: AnalysisConfig = AnalysisConfig(), *, progress: bool = True, precision: str = "float64") -> xr.Dataset:
+def analyze_efe(
+    instance, config: AnalysisConfig = AnalysisConfig(), *, progress: bool = True, precision: str = "float64", checkpoint=None
+) -> xr.Dataset:
     """Run the whole analysis (see module docstring) and return its Dataset, computed at ``precision`` (:func:`models.computing_in`).
 
     Six named stages: :func:`analysis_inputs` (trajectories), :func:`reference_stage`,
     :func:`efe_grid` (beliefs and the EFE grid), :func:`agreement_metrics`,
     :func:`regret_stage`, then :func:`analysis_dataset`.
+
+    ``checkpoint`` (a folder, or None for none) keeps the Dataset of stages
+    1-5 and each pair's regret as they are computed, and reuses those whose
+    options, instance, precision and package versions match
+    (:mod:`evaluation.analysis_checkpoint`): an interrupted analysis resumes
+    where it stopped.
     """
+    from evaluation.analysis_checkpoint import Checkpoint, grid_key
+    from evaluation.scenarios import get_scenario
+
+    store = Checkpoint(checkpoint) if checkpoint is not None else None
     key_fit, key_ref, key_efe = jax.random.split(jax.random.PRNGKey(config.seed), 3)
-    timings = {}
-    t0 = time.perf_counter()
-    inputs = analysis_inputs(instance, config, key_ref)
-    timings["trajectories"] = time.perf_counter() - t0
-    total = 1 + len(config.backends) * (1 + (config.regret_runs > 0) * len(config.approximations))
+    key = grid_key(config, instance, precision) if store is not None else None
+    grid = store.load_grid(key) if store is not None else None
+    total = (grid is None) * (1 + len(config.backends)) + (config.regret_runs > 0) * len(config.backends) * len(config.approximations)
     with tqdm(total=total, desc="analyze-efe", disable=not progress) as bar:
+        if grid is None:
+            timings = {}
+            t0 = time.perf_counter()
+            inputs = analysis_inputs(instance, config, key_ref)
+            timings["trajectories"] = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            bar.set_postfix_str("reference NUTS")
+            reference = reference_stage(inputs, instance, config, key_ref)
+            timings["reference"] = time.perf_counter() - t0
+            bar.update(1)
+            out = efe_grid(inputs, instance, config, key_fit, key_efe, bar, timings)
+            metrics = agreement_metrics(out["G"], reference.G, config.gamma)
+            pairs = (len(config.backends), len(config.approximations))
+            no_regret = (np.full(pairs + (1,), np.nan), np.full(pairs, np.nan))
+            grid = analysis_dataset(inputs, reference, out, metrics, no_regret, instance, config, timings)
+            if store is not None:
+                store.save_grid(grid, key)
         t0 = time.perf_counter()
-        bar.set_postfix_str("reference NUTS")
-        reference = reference_stage(inputs, instance, config, key_ref)
-        timings["reference"] = time.perf_counter() - t0
-        bar.update(1)
-        out = efe_grid(inputs, instance, config, key_fit, key_efe, bar, timings)
-        metrics = agreement_metrics(out["G"], reference.G, config.gamma)
-        regret = regret_stage(inputs, instance, config, bar)
-    return analysis_dataset(inputs, reference, out, metrics, regret, instance, config, timings)
+        regret = regret_stage(get_scenario(config.scenario), instance, config, bar, store, precision)
+    timings = {**json.loads(grid.attrs["timings"]), "regret": time.perf_counter() - t0}
+    reused = store.reused if store is not None else []
+    return with_regret(grid, *regret).assign_attrs(
+        config=json.dumps(asdict(config)), timings=json.dumps(timings), reused_checkpoints=json.dumps(reused)
+    )
+
+
+def with_regret(ds: xr.Dataset, regret: np.ndarray, seconds: np.ndarray) -> xr.Dataset:
+    """``ds`` with the regret stage's ``final_regret`` (backend, approximation, regret_run) and ``regret_seconds``."""
+    ds = ds.drop_vars(["final_regret", "regret_seconds", "regret_run"], errors="ignore")
+    ds.attrs.pop("checkpoint_key", None)
+    ds = ds.assign(
+        final_regret=(("backend", "approximation", "regret_run"), regret),
+        regret_seconds=(("backend", "approximation"), seconds),
+    ).assign_coords(regret_run=np.arange(regret.shape[-1]))
+    return ds
 
 
 def analysis_dataset(
@@ -637,8 +691,41 @@ def analysis_dataset(
     return ds
 
 
+def paired_regret_difference(ds: xr.Dataset, reference: tuple = REFERENCE_PAIR) -> xr.Dataset:
+    r"""Final regret of every pair minus the reference pair's, run by run, with its standard error.
+
+    Every pair's experiment sees the same draws (run ``r`` of one pair faces
+    the contexts and outcomes of run ``r`` of any other), so the difference is
+    paired: :math:`d_r = R_r(b, a) - R_r(b_0, a_0)`, its mean
+    :math:`\bar d` and standard error :math:`s_d / \sqrt{n}` with
+    :math:`s_d` the sample standard deviation (ddof 1) of the :math:`n` runs.
+    The shared draws cancel from :math:`s_d`, which is why it is much
+    smaller than the standard error of either regret alone.
+
+    Returns a Dataset with ``regret_difference`` and ``regret_difference_se``
+    over (backend, approximation), NaN where the reference pair was not run.
+    """
+    regret = ds["final_regret"]
+    b0, a0 = reference
+    if b0 not in ds["backend"].values or a0 not in ds["approximation"].values:
+        nan = xr.full_like(regret.isel(regret_run=0), np.nan).drop_vars("regret_run")
+        return xr.Dataset({"regret_difference": nan, "regret_difference_se": nan})
+    d = regret - regret.sel(backend=b0, approximation=a0)
+    n = d.count("regret_run")
+    return xr.Dataset(
+        {
+            "regret_difference": d.mean("regret_run"),
+            "regret_difference_se": d.std("regret_run", ddof=1) / np.sqrt(n.where(n > 1)),
+        }
+    )
+
+
 def summary_table(ds: xr.Dataset) -> xr.Dataset:
-    """Per (backend, approximation): mean absolute relative EFE error, rank and choice agreement, mean action KL, regret."""
+    """Per (backend, approximation): mean absolute relative EFE error, rank and choice agreement, mean action KL, regret.
+
+    The regret is given as its mean with standard error, and as the paired
+    difference against :data:`REFERENCE_PAIR` (:func:`paired_regret_difference`).
+    """
     regret = ds["final_regret"]
     n = regret.count("regret_run")
     return xr.Dataset(
@@ -649,6 +736,7 @@ def summary_table(ds: xr.Dataset) -> xr.Dataset:
             "action_kl": ds["action_kl"].mean("state"),
             "final_regret": regret.mean("regret_run"),
             "final_regret_se": regret.std("regret_run", ddof=1) / np.sqrt(n.where(n > 1)),
+            **paired_regret_difference(ds).data_vars,
             "regret_seconds": ds["regret_seconds"],
         }
     )
@@ -666,9 +754,15 @@ def summary_markdown(ds: xr.Dataset) -> str:
             rows.append(
                 [b, a]
                 + [f"{float(r[v]):.3f}" for v in ("abs_relative_error", "rank_agreement", "choice_agreement", "action_kl")]
-                + [f"{float(r['final_regret']):.2f} ± {float(r['final_regret_se']):.2f}", f"{float(r['regret_seconds']):.1f}"]
+                + [
+                    f"{float(r['final_regret']):.2f} ± {float(r['final_regret_se']):.2f}",
+                    f"{float(r['regret_difference']):+.2f} ± {float(r['regret_difference_se']):.2f}",
+                    f"{float(r['regret_seconds']):.1f}",
+                ]
             )
     config = json.loads(ds.attrs["config"])
+    b0, a0 = REFERENCE_PAIR
+    has_ref = b0 in ds["backend"].values and a0 in ds["approximation"].values
     return "\n".join(
         [
             f"# EFE approximation analysis: {ds.sizes['state']} states x {ds.sizes['arm']} arms, scenario {config['scenario']}, "
@@ -677,7 +771,14 @@ def summary_markdown(ds: xr.Dataset) -> str:
             f"Reference: Monte Carlo over {config['reference_chains']} x {config['reference_draws']} NUTS draws per (state, arm); "
             f"max r_hat {float(ds['reference_rhat'].max()):.3f}, min bulk ESS {float(ds['reference_ess_bulk'].min()):.0f}, "
             f"median standard error of G_ref {float(ds['G_ref_se'].median()):.4f}.",
-            f"Regret: {config['regret_runs']} runs x {config['regret_steps']} steps per pair, the same draws for every pair.",
+            f"Regret: final cumulative (pseudo-)regret of the AIF agent, {config['regret_runs']} runs x {config['regret_steps']} "
+            "steps per pair, the same draws for every pair; mean ± standard error over runs. "
+            + (
+                f"Δ regret: the paired difference against {b0} + {a0}, run by run, mean ± its standard error "
+                "(negative: less regret than the reference pair)."
+                if has_ref
+                else f"Δ regret: not computed, the reference pair {b0} + {a0} was not run."
+            ),
             "",
             markdown_table(
                 rows,
@@ -689,6 +790,7 @@ def summary_markdown(ds: xr.Dataset) -> str:
                     "choice agreement",
                     "KL q(a)",
                     "final regret",
+                    f"Δ regret vs {b0}+{a0}",
                     "regret run s",
                 ],
             ),

@@ -1,5 +1,6 @@
 """``aif-cmab analyze-efe``: how the back-end and EFE approximation change the EFE, decisions and regret."""
 
+import json
 import time
 
 from evaluation.cli.common import backend_help, named_instance, parse_options
@@ -21,8 +22,8 @@ def add_parser(sub) -> None:
     efe.add_argument("--out", default="results/efe", help="folder to write (default: results/efe)")
     efe.add_argument("--scenario", default="dynamic", help="scenario of the trajectories and regret runs (default: dynamic)")
     efe.add_argument("--instance", default="cuprite", help="cuprite (default), gaussian, or an instance file")
-    efe.add_argument("--runs", type=int, default=2, help="trajectories (default: 2)")
-    efe.add_argument("--state-steps", default="5,20,50", help="steps at which states are taken (default: 5,20,50)")
+    efe.add_argument("--runs", type=int, default=None, help="trajectories (default: 2; --full: 10)")
+    efe.add_argument("--state-steps", default=None, help="steps at which states are taken (default: 5,20,50; --full: 5,20,50,100,149)")
     efe.add_argument(
         "--backends",
         default=None,
@@ -47,12 +48,29 @@ def add_parser(sub) -> None:
         help="reference NUTS draws per chain kept in efe_analysis.nc's posterior group, evenly thinned; "
         "0 keeps none (r_hat and ESS always use all of them; default: 100)",
     )
-    efe.add_argument("--regret-runs", type=int, default=10, help="runs of the experiment each pair drives, 0 to skip (default: 10)")
-    efe.add_argument("--regret-steps", type=int, default=40, help="steps of that experiment (default: 40)")
-    efe.add_argument("--seed", type=int, default=0, help="PRNG seed (default: 0)")
     efe.add_argument(
+        "--regret-runs", type=int, default=None, help="runs of the experiment each pair drives, 0 to skip (default: 10; --full: 100)"
+    )
+    efe.add_argument("--regret-steps", type=int, default=None, help="steps of that experiment (default: 40; --full: 150)")
+    efe.add_argument("--seed", type=int, default=0, help="PRNG seed (default: 0)")
+    preset = efe.add_mutually_exclusive_group()
+    preset.add_argument(
         "--quick", action="store_true", help="small sizes everywhere, for a smoke test (a few minutes: one compilation per pair dominates)"
     )
+    preset.add_argument(
+        "--full",
+        action="store_true",
+        help="the paper's size: 50 states (10 trajectories x steps 5,20,50,100,149) and the regret of every pair at "
+        "100 runs x 150 steps on the same draws; the summary gives each pair's paired regret difference against nuts + mc. "
+        "Hours on 2 cores with all back-ends: interrupt it and run the same command again to resume (see --checkpoint)",
+    )
+    efe.add_argument(
+        "--checkpoint",
+        default=None,
+        help="folder of the checkpoints (default: OUT/checkpoint): the states' EFE grid and each pair's regret are kept "
+        "there as they are computed, and reused by a later run with the same options, instance and versions",
+    )
+    efe.add_argument("--no-checkpoint", action="store_true", help="neither read nor write checkpoints")
     efe.add_argument("--quiet", action="store_true", help="no progress bar")
     efe.set_defaults(func=handle)
 
@@ -67,22 +85,13 @@ def handle(args) -> int:
     def names(text):
         return tuple(s.strip() for s in text.split(",") if s.strip())
 
-    try:
-        steps = tuple(int(s) for s in names(args.state_steps))
-    except ValueError:
-        raise ValueError(f"--state-steps must be comma-separated integers, got {args.state_steps!r}") from None
-    sizes = dict(
-        n_runs=args.runs,
-        state_steps=steps,
-        reference_draws=args.reference_draws,
-        regret_runs=args.regret_runs,
-        regret_steps=args.regret_steps,
-        keep_draws=args.keep_draws,
-    )
+    sizes = dict(n_runs=2, state_steps="5,20,50", regret_runs=10, regret_steps=40, keep_draws=args.keep_draws)
+    if args.full:
+        sizes.update(n_runs=10, state_steps="5,20,50,100,149", regret_runs=100, regret_steps=150)
     if args.quick:
         sizes = dict(
             n_runs=1,
-            state_steps=(3, 10),
+            state_steps="3,10",
             reference_draws=200,
             reference_warmup=150,
             regret_runs=2,
@@ -91,6 +100,14 @@ def handle(args) -> int:
             backend_options={"nuts": {"num_warmup": 50, "num_samples": 100}, "vi": {"num_steps": 200}},
             runner_options={"nuts": {"num_warmup": 10, "num_samples": 20}, "vi": {"num_steps": 20}},
         )
+    else:
+        sizes["reference_draws"] = args.reference_draws
+    given = dict(n_runs=args.runs, state_steps=args.state_steps, regret_runs=args.regret_runs, regret_steps=args.regret_steps)
+    sizes.update({k: v for k, v in given.items() if v is not None})  # a size given on the command line wins over a preset
+    try:
+        sizes["state_steps"] = tuple(int(s) for s in names(sizes["state_steps"]))
+    except ValueError:
+        raise ValueError(f"--state-steps must be comma-separated integers, got {sizes['state_steps']!r}") from None
     from inference.backends import batch_backends, default_backend, keeps_history
 
     online = default_backend(args.model)
@@ -107,7 +124,11 @@ def handle(args) -> int:
     check_output_path(args.out, what="--out", folder=True)
     t0 = time.perf_counter()
     instance = named_instance(args.instance)
-    ds = analyze_efe(instance, config, progress=not args.quiet, precision=args.precision)
+    checkpoint = None if args.no_checkpoint else Path(args.checkpoint or Path(args.out) / "checkpoint")
+    ds = analyze_efe(instance, config, progress=not args.quiet, precision=args.precision, checkpoint=checkpoint)
+    reused = json.loads(ds.attrs["reused_checkpoints"])
+    if reused:
+        print(f"reused {len(reused)} checkpoint files from {checkpoint} (same options, instance and versions): {', '.join(reused)}")
     out = Path(args.out)
     path = write_analysis(ds, out / "efe_analysis.nc")
     figures = plot_all(ds, out)

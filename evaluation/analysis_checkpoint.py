@@ -1,0 +1,129 @@
+"""Checkpoints of a long EFE analysis, so that an interrupted ``analyze-efe --full`` resumes where it stopped.
+
+A checkpoint folder holds two kinds of file:
+
+- ``grid.nc``: the analysis Dataset of stages 1-5 (states, reference,
+  beliefs, EFE grid, metrics) without the regret, written by
+  :func:`evaluation.efe_analysis.write_analysis`;
+- ``regret_<backend>_<approximation>.json``: the final regret of each run and
+  the seconds of one (back-end, approximation) experiment.
+
+Each file carries a key: the SHA-256 of everything its result depends on
+(the analysis options that stage reads, the instance's arrays, the precision
+and the package versions). A file is reused only when its key equals the key
+of the analysis asked for; any other file (another configuration, a corrupt
+or foreign file) is recomputed with a warning, never trusted and never a
+crash.
+"""
+
+import hashlib
+import json
+import warnings
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+#: Options of :class:`~evaluation.efe_analysis.AnalysisConfig` that only the regret stage reads.
+REGRET_FIELDS = ("regret_runs", "regret_steps", "runner_options")
+
+#: Options of the analysis that one pair's regret experiment depends on (with that back-end's runner options).
+RUN_FIELDS = ("scenario", "seed", "regret_runs", "regret_steps", "gamma", "n_samples", "model", "model_options")
+
+
+def _digest(payload: dict, instance) -> str:
+    from evaluation.results import package_versions
+
+    h = hashlib.sha256(json.dumps({**payload, "versions": package_versions()}, sort_keys=True, default=str).encode())
+    for name in ("theta", "contexts", "labels", "n_pixels"):
+        h.update(np.ascontiguousarray(np.asarray(getattr(instance, name))).tobytes())
+    return h.hexdigest()
+
+
+def grid_key(config, instance, precision: str) -> str:
+    """Key of stages 1-5: every analysis option except those of the regret stage."""
+    options = {k: v for k, v in asdict(config).items() if k not in REGRET_FIELDS}
+    return _digest({"stage": "grid", "precision": precision, **options}, instance)
+
+
+def regret_key(config, instance, precision: str, backend: str, approximation: str) -> str:
+    """Key of one pair's regret experiment: the options :func:`evaluation.efe_analysis.regret_stage` passes on."""
+    payload = {
+        "stage": "regret",
+        "precision": precision,
+        "backend": backend,
+        "approximation": approximation,
+        "runner_options": config.runner_options.get(backend, {}),
+        **{k: getattr(config, k) for k in RUN_FIELDS},
+    }
+    return _digest(payload, instance)
+
+
+class Checkpoint:
+    """A checkpoint folder (created on the first write).
+
+    Parameters
+    ----------
+    folder : str or Path
+        Where the files go.
+    """
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+        self.reused = []
+
+    def load_grid(self, key: str):
+        """The stages 1-5 Dataset stored under ``key``, or None (absent, another key, unreadable: a warning)."""
+        from evaluation.efe_analysis import open_analysis
+
+        path = self.folder / "grid.nc"
+        if not path.exists():
+            return None
+        try:
+            ds = open_analysis(path)
+            stored = ds.attrs.get("checkpoint_key")
+        except ValueError as err:
+            warnings.warn(f"ignoring checkpoint {path}: {err}", stacklevel=2)
+            return None
+        if stored != key:
+            warnings.warn(f"ignoring checkpoint {path}: written for other analysis options, instance or versions", stacklevel=2)
+            return None
+        self.reused.append(path.name)
+        return ds
+
+    def save_grid(self, ds, key: str) -> None:
+        """Store the stages 1-5 Dataset under ``key`` (atomically)."""
+        from evaluation.efe_analysis import write_analysis
+
+        self.folder.mkdir(parents=True, exist_ok=True)
+        write_analysis(ds.assign_attrs(checkpoint_key=key), self.folder / "grid.nc")
+
+    def _pair_path(self, backend: str, approximation: str) -> Path:
+        return self.folder / f"regret_{backend}_{approximation}.json"
+
+    def load_regret(self, backend: str, approximation: str, key: str, n_runs: int):
+        """``(final regret per run, seconds)`` of a pair stored under ``key``, or None (a warning unless absent)."""
+        path = self._pair_path(backend, approximation)
+        if not path.exists():
+            return None
+        try:
+            payload = json.loads(path.read_text())
+            regret = np.asarray(payload["regret"], float)
+            seconds = float(payload["seconds"])
+            stored = payload["key"]
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            warnings.warn(f"ignoring checkpoint {path}: not a regret checkpoint ({type(err).__name__}: {err})", stacklevel=2)
+            return None
+        if stored != key or regret.shape != (n_runs,):
+            warnings.warn(f"ignoring checkpoint {path}: written for other analysis options, instance or versions", stacklevel=2)
+            return None
+        self.reused.append(path.name)
+        return regret, seconds
+
+    def save_regret(self, backend: str, approximation: str, key: str, regret, seconds: float) -> None:
+        """Store one pair's final regret per run and its seconds under ``key``."""
+        from bandits.files import write_json
+
+        self.folder.mkdir(parents=True, exist_ok=True)
+        payload = {"key": key, "backend": backend, "approximation": approximation, "seconds": seconds}
+        write_json(self._pair_path(backend, approximation), {**payload, "regret": np.asarray(regret, float).tolist()})
