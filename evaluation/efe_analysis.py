@@ -708,7 +708,7 @@ def paired_regret_difference(ds: xr.Dataset, reference: tuple = REFERENCE_PAIR) 
     regret = ds["final_regret"]
     b0, a0 = reference
     if b0 not in ds["backend"].values or a0 not in ds["approximation"].values:
-        nan = xr.full_like(regret.isel(regret_run=0), np.nan).drop_vars("regret_run")
+        nan = xr.full_like(regret.isel(regret_run=0), np.nan).drop_vars("regret_run", errors="ignore")
         return xr.Dataset({"regret_difference": nan, "regret_difference_se": nan})
     d = regret - regret.sel(backend=b0, approximation=a0)
     n = d.count("regret_run")

@@ -53,21 +53,29 @@ def test_dataset_dims_and_reference_convergence(analysis):
     assert np.all(np.isnan(ds["final_regret"].values))  # regret_runs = 0: skipped
 
 
-def test_regret_of_a_pair_is_its_experiment(small):
-    """The regret a pair gets is the final cumulative regret of run_scenario with that back-end and approximation."""
+def test_regret_of_a_pair_is_its_experiment_and_resumes_from_its_checkpoint(small, tmp_path):
+    """A pair's regret is run_scenario's final cumulative regret; a second analysis reads every stage back from the checkpoint.
+
+    A corrupt pair file and a grid of other options are recomputed with a
+    warning, to the same numbers.
+    """
+    import json
+    import warnings
+
     from evaluation.experiment import run_scenario
 
     config = AnalysisConfig(
         n_runs=1,
         state_steps=(2,),
         backends=("laplace-batch",),
-        approximations=("unscented",),
+        approximations=("unscented", "laplace"),
         reference_warmup=20,
         reference_draws=20,
         regret_runs=2,
         regret_steps=4,
     )
-    ds = analyze_efe(small, config, progress=False)
+    folder = tmp_path / "checkpoint"
+    ds = analyze_efe(small, config, progress=False, checkpoint=folder)
     direct = run_scenario(
         "dynamic",
         policies={"aif": ActiveInference(30.0, method="unscented")},
@@ -78,6 +86,49 @@ def test_regret_of_a_pair_is_its_experiment(small):
         progress=False,
     )
     np.testing.assert_allclose(ds["final_regret"].values[0, 0], direct["cumulative_regret"].isel(step=-1).sel(policy="aif").values)
+    assert json.loads(ds.attrs["reused_checkpoints"]) == []
+    pairs = ["regret_laplace-batch_unscented.json", "regret_laplace-batch_laplace.json"]
+    assert sorted(p.name for p in folder.iterdir()) == sorted(["grid.nc", *pairs])
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a matching checkpoint is read back without a warning
+        again = analyze_efe(small, config, progress=False, checkpoint=folder)
+    assert json.loads(again.attrs["reused_checkpoints"]) == ["grid.nc", *pairs]
+    for name in ("G", "G_ref", "relative_error", "action_kl", "final_regret", "history_context"):
+        np.testing.assert_array_equal(again[name].values, ds[name].values)
+
+    (folder / pairs[1]).write_text("{not json")
+    with pytest.warns(UserWarning, match="not a regret checkpoint"):
+        mended = analyze_efe(small, config, progress=False, checkpoint=folder)
+    np.testing.assert_allclose(mended["final_regret"].values, ds["final_regret"].values, rtol=1e-12)
+    assert json.loads(mended.attrs["reused_checkpoints"]) == ["grid.nc", pairs[0]]
+
+    other = AnalysisConfig(**{**config.__dict__, "reference_draws": 21})  # another grid; the regret pairs still match
+    with pytest.warns(UserWarning, match="other analysis options"):
+        fresh = analyze_efe(small, other, progress=False, checkpoint=folder)
+    assert json.loads(fresh.attrs["reused_checkpoints"]) == pairs
+    np.testing.assert_array_equal(fresh["final_regret"].values, ds["final_regret"].values)
+
+
+def test_paired_regret_difference_by_hand():
+    """Mean and standard error of the run-by-run difference against nuts + mc, recomputed in NumPy; NaN without that pair."""
+    import xarray as xr
+
+    from evaluation.efe_analysis import paired_regret_difference
+
+    rng = np.random.default_rng(0)
+    regret = rng.gamma(3.0, 2.0, (2, 3, 7))
+    ds = xr.Dataset(
+        {"final_regret": (("backend", "approximation", "regret_run"), regret)},
+        coords={"backend": ["laplace", "nuts"], "approximation": ["laplace", "mc", "probit"]},
+    )
+    out = paired_regret_difference(ds)
+    d = regret - regret[1, 1]
+    np.testing.assert_allclose(out["regret_difference"].values, d.mean(-1), rtol=1e-12)
+    np.testing.assert_allclose(out["regret_difference_se"].values, d.std(-1, ddof=1) / np.sqrt(7), rtol=1e-12)
+    assert out["regret_difference"].sel(backend="nuts", approximation="mc") == 0.0
+    none = paired_regret_difference(ds.sel(backend=["laplace"]))
+    assert np.all(np.isnan(none["regret_difference"].values)) and none["regret_difference"].dims == ("backend", "approximation")
 
 
 def test_metrics_recomputed_in_numpy(analysis):
@@ -130,7 +181,7 @@ def test_netcdf_arviz_figures_and_summary(analysis, tmp_path):
     for fig in plot_all(analysis, tmp_path):
         assert fig.stat().st_size > 10_000
     text = summary_markdown(analysis)
-    assert "| nuts | mc |" in text and "r_hat" in text
+    assert "| nuts | mc |" in text and "r_hat" in text and "Δ regret vs nuts+mc" in text
 
 
 def test_the_analysis_file_is_an_arviz_posterior(analysis, tmp_path):
