@@ -6,6 +6,11 @@ in units of the reference posterior sd; covariance errors are relative
 Frobenius norms; KL is ``KL(N_ref || N_approx)`` between Gaussians.
 """
 
+# NumPyro before ArviZ: importing arviz first leaves a lazy stand-in for numpyro in sys.modules, and the
+# submodule attributes set while it loads are lost (numpyro.infer.initialization, which from_numpyro reads).
+import numpyro.infer  # noqa: F401
+
+# isort: split
 import arviz as az
 import jax
 import jax.numpy as jnp
