@@ -9,11 +9,12 @@ A checkpoint folder holds two kinds of file:
   the seconds of one (back-end, approximation) experiment.
 
 Each file carries a key: the SHA-256 of everything its result depends on
-(the analysis options that stage reads, the instance's arrays, the precision
-and the package versions). A file is reused only when its key equals the key
-of the analysis asked for; any other file (another configuration, a corrupt
-or foreign file) is recomputed with a warning, never trusted and never a
-crash.
+(the analysis options that stage reads, the instance's arrays, the
+precision, the package versions and the project's own source code, so that
+a changed line of code is never mistaken for a finished result). A file is
+reused only when its key equals the key of the analysis asked for; any other
+file (another configuration, a corrupt or foreign file) is recomputed with a
+warning, never trusted and never a crash.
 """
 
 import hashlib
@@ -24,6 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+#: The project's packages, whose source is part of every key (:func:`source_digest`).
+PACKAGES = ("bandits", "inference", "models", "evaluation")
+
 #: Options of :class:`~evaluation.efe_analysis.AnalysisConfig` that only the regret stage reads.
 REGRET_FIELDS = ("regret_runs", "regret_steps", "runner_options")
 
@@ -31,10 +35,22 @@ REGRET_FIELDS = ("regret_runs", "regret_steps", "runner_options")
 RUN_FIELDS = ("scenario", "seed", "regret_runs", "regret_steps", "gamma", "n_samples", "model", "model_options")
 
 
+def source_digest() -> str:
+    """SHA-256 of the project's source (every ``.py`` file of its packages): a changed line is another analysis."""
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for package in PACKAGES:
+        for path in sorted((root / package).rglob("*.py")):
+            h.update(str(path.relative_to(root)).encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
 def _digest(payload: dict, instance) -> str:
     from evaluation.results import package_versions
 
-    h = hashlib.sha256(json.dumps({**payload, "versions": package_versions()}, sort_keys=True, default=str).encode())
+    stamp = {**payload, "versions": package_versions(), "source": source_digest()}
+    h = hashlib.sha256(json.dumps(stamp, sort_keys=True, default=str).encode())
     for name in ("theta", "contexts", "labels", "n_pixels"):
         h.update(np.ascontiguousarray(np.asarray(getattr(instance, name))).tobytes())
     return h.hexdigest()
@@ -86,7 +102,7 @@ class Checkpoint:
             warnings.warn(f"ignoring checkpoint {path}: {err}", stacklevel=2)
             return None
         if stored != key:
-            warnings.warn(f"ignoring checkpoint {path}: written for other analysis options, instance or versions", stacklevel=2)
+            warnings.warn(f"ignoring checkpoint {path}: written for other analysis options, instance, versions or code", stacklevel=2)
             return None
         self.reused.append(path.name)
         return ds
@@ -115,7 +131,7 @@ class Checkpoint:
             warnings.warn(f"ignoring checkpoint {path}: not a regret checkpoint ({type(err).__name__}: {err})", stacklevel=2)
             return None
         if stored != key or regret.shape != (n_runs,):
-            warnings.warn(f"ignoring checkpoint {path}: written for other analysis options, instance or versions", stacklevel=2)
+            warnings.warn(f"ignoring checkpoint {path}: written for other analysis options, instance, versions or code", stacklevel=2)
             return None
         self.reused.append(path.name)
         return regret, seconds

@@ -68,7 +68,7 @@ def add_parser(sub) -> None:
         "--checkpoint",
         default=None,
         help="folder of the checkpoints (default: OUT/checkpoint): the states' EFE grid and each pair's regret are kept "
-        "there as they are computed, and reused by a later run with the same options, instance and versions",
+        "there as they are computed, and reused by a later run with the same options, instance, versions and code",
     )
     efe.add_argument("--no-checkpoint", action="store_true", help="neither read nor write checkpoints")
     efe.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -128,7 +128,7 @@ def handle(args) -> int:
     ds = analyze_efe(instance, config, progress=not args.quiet, precision=args.precision, checkpoint=checkpoint)
     reused = json.loads(ds.attrs["reused_checkpoints"])
     if reused:
-        print(f"reused {len(reused)} checkpoint files from {checkpoint} (same options, instance and versions): {', '.join(reused)}")
+        print(f"reused {len(reused)} checkpoint files from {checkpoint} (same options, instance, versions and code): {', '.join(reused)}")
     out = Path(args.out)
     path = write_analysis(ds, out / "efe_analysis.nc")
     figures = plot_all(ds, out)
