@@ -51,6 +51,11 @@ BACKENDS: dict[str, BackendEntry] = {
     "vi": BackendEntry(
         "NumPyro SVI with an autoguide (multivariate, normal or lowrank), warm-started", "inference.backends.svi:svi", history=True
     ),
+    "smc": BackendEntry(
+        "sequential Monte Carlo: particles reweighted per observation, resampled and moved by HMC when their ESS falls",
+        "inference.backends.smc:smc",
+        history=True,
+    ),
 }
 
 

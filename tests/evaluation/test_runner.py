@@ -188,11 +188,11 @@ def test_float32_experiment_runs_end_to_end(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("backend", ["laplace-batch", "nuts", "vi"])
+@pytest.mark.parametrize("backend", ["laplace-batch", "nuts", "vi", "smc"])
 def test_every_backend_runs_in_the_runner_with_its_diagnostics(small, backend):
     """AIF (under every EFE approximation across the back-ends) and TS on the batch back-ends: finite, recorded."""
-    options = {"nuts": {"num_warmup": 10, "num_samples": 20}, "vi": {"num_steps": 20}}.get(backend, {})
-    efe = {"laplace-batch": "probit", "nuts": "mc", "vi": "laplace-bridge"}[backend]
+    options = {"nuts": {"num_warmup": 10, "num_samples": 20}, "vi": {"num_steps": 20}, "smc": {"num_particles": 32}}.get(backend, {})
+    efe = {"laplace-batch": "probit", "nuts": "mc", "vi": "laplace-bridge", "smc": "unscented"}[backend]
     ds = run_scenario(
         "stationary",
         policies="aif,ts,ucb",
@@ -207,7 +207,13 @@ def test_every_backend_runs_in_the_runner_with_its_diagnostics(small, backend):
     assert np.all(np.isfinite(ds["efe"].sel(policy="aif").values))
     diag = [v for v in ds.data_vars if v.startswith("backend_")]
     assert diag, "no back-end diagnostics recorded"
-    assert np.all(np.isfinite(ds[diag[0]].sel(policy=["aif", "ts"]).values))
+    belief_policies = ds[diag].sel(policy=["aif", "ts"])
+    for name in diag:
+        values = belief_policies[name].values
+        if name == "backend_accept_prob" and backend == "smc":  # NaN exactly where the update did not move
+            assert np.array_equal(np.isfinite(values), belief_policies["backend_resampled"].values == 1.0)
+        else:
+            assert np.all(np.isfinite(values)), name
     assert np.all(np.isnan(ds[diag[0]].sel(policy="ucb").values))  # ucb keeps no belief
     assert json.loads(ds.attrs["config"])["backend"] == backend
     assert f"method='{efe}'" in json.loads(ds.attrs["policy_params"])["aif"]

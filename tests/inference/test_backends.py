@@ -137,12 +137,15 @@ def test_softmax_hessian_is_the_program_hessian():
 #: back-end -> budgets (mean error in ref sd, relative covariance error, KL) against the long NUTS run.
 #: Measured: laplace 0.38, 0.054, 1.43; laplace-batch 0.23, 0.048, 0.45; nuts (400 draws per update)
 #: 0.155, 0.174, 0.140; vi (multivariate guide, 100 warm-started steps per update) 0.060, 0.109, 0.206.
-#: Budgets are about 1.3 times those (1.5 for the stochastic nuts and vi).
+#: Budgets are about 1.3 times those (1.5 for the stochastic nuts and vi). smc (256 particles, defaults):
+#: 0.086, 0.241, 0.317 with these keys, and up to 0.25, 0.334, 0.446 over two other key sets; its budget is
+#: 1.2 times the worst of the three.
 BUDGETS = {
     "laplace": (0.5, 0.08, 1.8),
     "laplace-batch": (0.3, 0.07, 0.6),
     "nuts": (0.25, 0.26, 0.21),
     "vi": (0.1, 0.16, 0.31),
+    "smc": (0.3, 0.4, 0.54),
 }
 
 
@@ -237,10 +240,10 @@ def test_bad_backend_input_is_a_clear_error():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("backend", ["laplace-batch", "nuts", "vi"])
+@pytest.mark.parametrize("backend", ["laplace-batch", "nuts", "vi", "smc"])
 def test_agent_with_a_batch_backend_decides_saves_and_loads(backend, tmp_path, data):
     xs, os_ = data
-    options = {"num_warmup": 10, "num_samples": 20} if backend == "nuts" else {"num_steps": 20} if backend == "vi" else {}
+    options = {"nuts": {"num_warmup": 10, "num_samples": 20}, "vi": {"num_steps": 20}, "smc": {"num_particles": 32}}.get(backend, {})
     agent = Agent(2, C, ["a", "b", "c"], policy="aif", preference="b", backend=backend, capacity=3, backend_options=options)
     contexts = np.stack([np.asarray(xs[0]), np.asarray(xs[1])])
     for i in range(3):

@@ -32,8 +32,13 @@ from models.layout import augment
 
 pytestmark = pytest.mark.slow  # long runs: make test runs them, make test-fast skips them
 
-BATCH = ("laplace-batch", "nuts", "vi")
-FAST = {"nuts": {"num_warmup": 20, "num_samples": 20, "max_tree_depth": 3}, "vi": {"num_steps": 20}, "laplace-batch": {}}
+BATCH = ("laplace-batch", "nuts", "vi", "smc")
+FAST = {
+    "nuts": {"num_warmup": 20, "num_samples": 20, "max_tree_depth": 3},
+    "vi": {"num_steps": 20},
+    "laplace-batch": {},
+    "smc": {"num_particles": 32},
+}
 
 
 # --- the contract ------------------------------------------------------------------------------
@@ -143,7 +148,8 @@ def test_every_model_runs_with_every_batch_backend(name, backend):
         np.testing.assert_allclose(jnp.sum(efe.q, -1), 1.0, atol=1e-9)
     probs = jax.vmap(lambda b, x: sample_outcome_probs(jax.random.PRNGKey(2), b, x, 5))(beliefs, contexts)
     assert probs.shape == (n_arms, 5, ab.n_outcomes) and bool(jnp.all(jnp.isfinite(probs)))
-    assert all(np.isfinite(float(v)) for v in info)
+    # every diagnostic is finite, except SMC's acceptance of an update that did not move (NaN, with resampled = 0)
+    assert all(np.isfinite(float(v)) for k, v in info._asdict().items() if not (k == "accept_prob" and backend == "smc"))
 
 
 @pytest.mark.parametrize("name", ["logistic_arm", "dirichlet_arm", "hierarchical_softmax"])
@@ -182,15 +188,18 @@ def test_models_run_through_the_runner_and_the_agent(name, tmp_path):
 #: laplace-batch: laplace 0.043, mc 0.044, unscented 0.041, probit 0.044, laplace-bridge 0.009
 #: nuts:          laplace 0.022, mc 0.027, unscented 0.024, probit 0.065, laplace-bridge 0.089
 #: vi:            laplace 0.007, mc 0.002, unscented 0.008, probit 0.027, laplace-bridge 0.146
+#: smc (256 particles; worst over init keys 100 and 7): laplace 0.009, mc 0.014, unscented 0.011, probit 0.045,
+#:                laplace-bridge 0.050
 ORACLE_BUDGET = {
     # laplace-bridge: 0.015 held for the one eps of the old fixed PRNGKey(0) at 512 draws; over init keys
     # 0, 1, 2, 100 it is 0.036-0.047 at 512 draws and 0.003-0.027 at 4096, so the test takes 4096 and 0.03.
     "laplace-batch": {"laplace": 0.065, "mc": 0.066, "unscented": 0.062, "probit": 0.066, "laplace-bridge": 0.03},
     "nuts": {"laplace": 0.06, "mc": 0.06, "unscented": 0.06, "probit": 0.12, "laplace-bridge": 0.15},  # 100 draws: MC noise
     "vi": {"laplace": 0.011, "mc": 0.01, "unscented": 0.012, "probit": 0.04, "laplace-bridge": 0.22},
+    "smc": {"laplace": 0.015, "mc": 0.021, "unscented": 0.017, "probit": 0.067, "laplace-bridge": 0.076},
 }
-#: Worst error of the posterior mean of p, measured 0.022 (laplace-batch), 0.033 (nuts), 0.014 (vi).
-MEAN_BUDGET = {"laplace-batch": 0.033, "nuts": 0.05, "vi": 0.021}
+#: Worst error of the posterior mean of p, measured 0.022 (laplace-batch), 0.033 (nuts), 0.014 (vi), 0.013 (smc).
+MEAN_BUDGET = {"laplace-batch": 0.033, "nuts": 0.05, "vi": 0.021, "smc": 0.02}
 
 
 @pytest.mark.parametrize("backend", BATCH)
@@ -245,8 +254,9 @@ def pooling_case():
     return xs, reference
 
 
-#: |q - q_ref| of site 1 measured 0.099 (laplace-batch), 0.068 (nuts, 100 draws), 0.015 (vi).
-POOL_BUDGET = {"laplace-batch": 0.13, "nuts": 0.1, "vi": 0.03}
+#: |q - q_ref| of site 1 measured 0.099 (laplace-batch), 0.068 (nuts, 100 draws), 0.015 (vi),
+#: 0.028 (smc, 256 particles; 0.009 with another init key).
+POOL_BUDGET = {"laplace-batch": 0.13, "nuts": 0.1, "vi": 0.03, "smc": 0.045}
 
 
 @pytest.mark.parametrize("backend", BATCH)
