@@ -48,7 +48,7 @@ TARGETS = {
 PAPER_POLICIES = "aif,ts,ucb,egreedy,softmax,oracle"
 
 #: Wall-time targets (seconds, compilation included) of (f): one 100 x 150 AIF experiment per back-end.
-BACKEND_TARGETS = {"laplace": None, "laplace-batch": 60.0, "vi": 120.0, "nuts": 300.0}
+BACKEND_TARGETS = {"laplace": None, "laplace-batch": 60.0, "vi": 120.0, "nuts": 300.0, "smc": 120.0}
 
 
 def verdict(measured: float, target: float, *, larger_is_better: bool = False) -> str:

@@ -54,7 +54,7 @@ from bandits.efe import METHODS, all_arms_efe
 from bandits.netcdf import check_format, format_stamp
 from bandits.policies import ActiveInference
 from inference.arms import param_belief, starting_belief
-from inference.backends import backend_spec, build_backend, check_backend, default_backend, keeps_history
+from inference.backends import backend_spec, build_backend, check_backend, default_backend, is_sequential, keeps_history
 from inference.backends.nuts import run_nuts
 from inference.belief import GaussianBelief, SampleBelief
 from inference.history import History
@@ -279,7 +279,8 @@ def fit_beliefs(
     ``prior_mean, prior_var`` are the NumPyro program's. With a ``config``
     whose model is not the softmax arm, ``n_outcomes`` is the number of labels, and the beliefs are over each arm's parameter
     (:func:`inference.arms.param_belief`). An online back-end chains its update over the rows; a back-end that
-    keeps a history conditions on all rows but the last, then updates with the last (its warm start).
+    keeps a history conditions on all rows but the last, then updates with the last (its warm start); a sequential
+    one that keeps a history (SMC) replays its updates like the online back-end.
     """
     cap, n_features = histories.contexts.shape[-2:]
     config = config or AnalysisConfig(backends=(name,))
@@ -289,7 +290,8 @@ def fit_beliefs(
     spec = analysis_spec(config, name, n_features, n_outcomes, cap, prior_mean, prior_var, dtype)
     backend = build_backend(name, spec, **(options or {}))
     key_eps, key = jax.random.split(key)
-    if not keeps_history(name):
+    to_belief = latent_belief(spec, key_eps, dtype) if keeps_history(name) else (lambda belief: belief)
+    if is_sequential(name):
 
         def fn(k, hist):
             k_init, k_rows = jax.random.split(k)
@@ -301,10 +303,9 @@ def fit_beliefs(
 
             rows = (jax.random.split(k_rows, cap), hist.contexts, hist.outcomes, hist.mask)
             state, _ = jax.lax.scan(step, backend.init(k_init, prior), rows)
-            return backend.belief(state)
+            return to_belief(backend.belief(state))
 
         return _map_states(fn, histories, key)
-    to_belief = latent_belief(spec, key_eps, dtype)
 
     def fn(k, hist):
         k_init, k_update = jax.random.split(k)

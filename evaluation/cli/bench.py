@@ -22,7 +22,7 @@ def add_parser(sub) -> None:
         "--backends",
         default="",
         help="also time one 100-run x 150-step AIF experiment (dynamic scenario, compilation included) "
-        "with each of these comma-separated back-ends, e.g. laplace,laplace-batch,vi,nuts "
+        "with each of these comma-separated back-ends, e.g. laplace,laplace-batch,vi,nuts,smc "
         "(minutes each; default: none)",
     )
     bench.set_defaults(func=handle)

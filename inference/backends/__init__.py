@@ -28,11 +28,18 @@ class BackendEntry(NamedTuple):
         requires a capacity. Otherwise it is an online update of the exact
         Gaussian belief. Either way the factory is ``factory(spec, **options)``
         with a :class:`BackendSpec`, and checks the model's flags itself.
+    sequential : bool
+        The belief is built observation by observation and depends on all of
+        them through the state (the online Laplace, SMC's particles), so a
+        belief from a stored history replays the updates in order
+        (:func:`evaluation.efe_analysis.fit_beliefs`). Otherwise one update
+        conditions on the whole history buffer.
     """
 
     description: str
     factory: str | Callable
     history: bool
+    sequential: bool = False
 
 
 #: Name -> back-end.
@@ -41,6 +48,7 @@ BACKENDS: dict[str, BackendEntry] = {
         "online logit-space Laplace (the paper's; models with the paper's Gaussian prior)",
         "inference.backends.online_laplace:online_laplace",
         history=False,
+        sequential=True,
     ),
     "laplace-batch": BackendEntry(
         "MAP and Hessian over the arm's whole history, from the NumPyro program",
@@ -55,6 +63,7 @@ BACKENDS: dict[str, BackendEntry] = {
         "sequential Monte Carlo: particles reweighted per observation, resampled and moved by HMC when their ESS falls",
         "inference.backends.smc:smc",
         history=True,
+        sequential=True,
     ),
 }
 
@@ -68,6 +77,12 @@ def keeps_history(name: str) -> bool:
     """Whether the back-end ``name`` conditions on a history buffer."""
     check_backend(name)
     return BACKENDS[name].history
+
+
+def is_sequential(name: str) -> bool:
+    """Whether the belief of back-end ``name`` is built by replaying every observation in order (see :class:`BackendEntry`)."""
+    check_backend(name)
+    return BACKENDS[name].sequential
 
 
 def _factory(name: str) -> Callable:
@@ -254,6 +269,7 @@ __all__ = [
     "default_backend",
     "fallback_backend",
     "get_backend",
+    "is_sequential",
     "keeps_history",
     "model_hyperparameters",
 ]

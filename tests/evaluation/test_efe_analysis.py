@@ -25,7 +25,7 @@ pytestmark = pytest.mark.slow  # long runs: make test runs them, make test-fast 
 CONFIG = AnalysisConfig(
     n_runs=1,
     state_steps=(3, 8),
-    backends=("laplace", "nuts"),
+    backends=("laplace", "nuts", "smc"),
     approximations=("laplace", "mc"),
     reference_warmup=150,
     reference_draws=300,
@@ -47,7 +47,7 @@ def analysis(small):
 def test_dataset_dims_and_reference_convergence(analysis):
     ds = analysis
     assert ds["G"].dims == ("state", "arm", "backend", "approximation")
-    assert dict(ds.sizes)["state"] == 2 and list(ds["backend"].values) == ["laplace", "nuts"]
+    assert dict(ds.sizes)["state"] == 2 and list(ds["backend"].values) == ["laplace", "nuts", "smc"]
     assert np.all(np.isfinite(ds["G"].values)) and np.all(np.isfinite(ds["G_ref"].values))
     assert float(ds["reference_rhat"].max()) < 1.1
     assert np.all(np.isnan(ds["final_regret"].values))  # regret_runs = 0: skipped
@@ -153,6 +153,8 @@ def test_nuts_with_mc_is_near_the_reference_and_laplace_overestimates(analysis):
     """Same posterior, same estimator as the reference: error near MC noise; the Laplace G is far above (docs/design.md, section 3)."""
     err = np.abs(analysis["relative_error"]).mean(("state", "arm"))
     assert float(err.sel(backend="nuts", approximation="mc")) < 0.15
+    # SMC's belief replays every row of the history (a sequential back-end): near the reference too
+    assert float(err.sel(backend="smc", approximation="mc")) < 0.15
     laplace = analysis["relative_error"].sel(backend="laplace", approximation="laplace")
     assert float(laplace.mean()) > 0.1  # measured 0.158: above the reference on average
     assert float(np.abs(laplace).mean()) > 2 * float(err.sel(backend="nuts", approximation="mc"))
