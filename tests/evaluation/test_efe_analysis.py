@@ -153,8 +153,9 @@ def test_nuts_with_mc_is_near_the_reference_and_laplace_overestimates(analysis):
     """Same posterior, same estimator as the reference: error near MC noise; the Laplace G is far above (docs/design.md, section 3)."""
     err = np.abs(analysis["relative_error"]).mean(("state", "arm"))
     assert float(err.sel(backend="nuts", approximation="mc")) < 0.15
-    # SMC's belief replays every row of the history (a sequential back-end): near the reference too
-    assert float(err.sel(backend="smc", approximation="mc")) < 0.15
+    # SMC's belief replays every row of the history (a sequential back-end): measured 0.028; one update with
+    # the last row from the prior (the refit path of the other history back-ends) gives 0.061
+    assert float(err.sel(backend="smc", approximation="mc")) < 0.045
     laplace = analysis["relative_error"].sel(backend="laplace", approximation="laplace")
     assert float(laplace.mean()) > 0.1  # measured 0.158: above the reference on average
     assert float(np.abs(laplace).mean()) > 2 * float(err.sel(backend="nuts", approximation="mc"))
