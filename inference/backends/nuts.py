@@ -95,7 +95,7 @@ def nuts(
     *,
     num_warmup: int = 50,
     num_samples: int = 100,
-    max_tree_depth: int = 6,
+    max_tree_depth: int = 5,
     initial_step_size: float = 0.1,
 ) -> Backend:
     """The NUTS back-end over ``spec.flat`` with room for ``spec.capacity`` observations per arm.
@@ -107,7 +107,10 @@ def nuts(
     num_warmup, num_samples : int
         Adaptation steps and kept draws per update.
     max_tree_depth : int
-        At most ``2^max_tree_depth`` leapfrog steps per draw (vmapped runs wait for the longest).
+        At most ``2^max_tree_depth - 1`` leapfrog steps per draw (vmapped runs wait for the longest). The
+        default 5 (31 steps) halves the cost of 100 vmapped runs against 6 (the longest tree sets each
+        transition's time while the mean is about 13 steps either way) with the same accuracy against a
+        long NUTS run at the default sizes, C = 8, F = 14, D = 126 (README, back-ends).
     initial_step_size : float
         Step size of the first update (adapted from then on).
 

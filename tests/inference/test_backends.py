@@ -136,7 +136,8 @@ def test_softmax_hessian_is_the_program_hessian():
 
 #: back-end -> budgets (mean error in ref sd, relative covariance error, KL) against the long NUTS run.
 #: Measured: laplace 0.38, 0.054, 1.43; laplace-batch 0.23, 0.048, 0.45; nuts (400 draws per update)
-#: 0.155, 0.174, 0.140; vi (multivariate guide, 100 warm-started steps per update) 0.060, 0.109, 0.206.
+#: 0.155, 0.174, 0.140 (max_tree_depth 6; 0.135, 0.149, 0.084 at the default 5); vi (multivariate guide,
+#: 100 warm-started steps per update) 0.060, 0.109, 0.206.
 #: Budgets are about 1.3 times those (1.5 for the stochastic nuts and vi). smc (256 particles, defaults):
 #: 0.086, 0.241, 0.317 with these keys, and up to 0.25, 0.334, 0.446 over two other key sets; its budget is
 #: 1.2 times the worst of the three.

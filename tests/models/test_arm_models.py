@@ -186,7 +186,8 @@ def test_models_run_through_the_runner_and_the_agent(name, tmp_path):
 #: (F = 3, alpha = 1, preference (0.1, 0.2, 0.7)); budgets about 1.5x with a floor of 0.01 (NUTS: its 100 draws
 #: give a Monte Carlo error of 0.03 in the notebook 06 run with another buffer size, so about 2x).
 #: laplace-batch: laplace 0.043, mc 0.044, unscented 0.041, probit 0.044, laplace-bridge 0.009
-#: nuts:          laplace 0.022, mc 0.027, unscented 0.024, probit 0.065, laplace-bridge 0.089
+#: nuts:          laplace 0.022, mc 0.027, unscented 0.024, probit 0.065, laplace-bridge 0.089 (max_tree_depth 6;
+#:                at the default 5: 0.022, 0.027, 0.022, 0.065, 0.106)
 #: vi:            laplace 0.007, mc 0.002, unscented 0.008, probit 0.027, laplace-bridge 0.146
 #: smc (256 particles; worst over init keys 100 and 7): laplace 0.009, mc 0.014, unscented 0.011, probit 0.045,
 #:                laplace-bridge 0.050
@@ -254,7 +255,7 @@ def pooling_case():
     return xs, reference
 
 
-#: |q - q_ref| of site 1 measured 0.099 (laplace-batch), 0.068 (nuts, 100 draws), 0.015 (vi),
+#: |q - q_ref| of site 1 measured 0.099 (laplace-batch), 0.068 (nuts, 100 draws, max_tree_depth 6; 0.005 at 5), 0.015 (vi),
 #: 0.028 (smc, 256 particles; 0.009 with another init key).
 POOL_BUDGET = {"laplace-batch": 0.13, "nuts": 0.1, "vi": 0.03, "smc": 0.045}
 
