@@ -700,8 +700,11 @@ def paired_regret_difference(ds: xr.Dataset, reference: tuple = REFERENCE_PAIR) 
     paired: :math:`d_r = R_r(b, a) - R_r(b_0, a_0)`, its mean
     :math:`\bar d` and standard error :math:`s_d / \sqrt{n}` with
     :math:`s_d` the sample standard deviation (ddof 1) of the :math:`n` runs.
-    The shared draws cancel from :math:`s_d`, which is why it is much
-    smaller than the standard error of either regret alone.
+    The shared draws cancel from :math:`s_d` only as far as the two pairs'
+    regrets stay correlated: once their decisions part, the runs face the
+    same draws at different sites. At 100 runs x 150 steps on the default
+    instance :math:`s_d / \sqrt{n}` came out about as large as either
+    regret's own standard error (0.56-1.1 against 0.55-1.05).
 
     Returns a Dataset with ``regret_difference`` and ``regret_difference_se``
     over (backend, approximation), NaN where the reference pair was not run.
