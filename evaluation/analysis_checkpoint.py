@@ -20,6 +20,7 @@ warning, never trusted and never a crash.
 import hashlib
 import json
 import warnings
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
@@ -82,21 +83,25 @@ class Checkpoint:
     ----------
     folder : str or Path
         Where the files go.
+    read_grid, write_grid : callable
+        ``read_grid(path) -> Dataset`` (raising ``ValueError`` for a file it
+        cannot read) and ``write_grid(ds, path)``: the analysis file format
+        (:func:`evaluation.efe_analysis.open_analysis`, ``write_analysis``),
+        passed in so that this module does not import the analysis.
     """
 
-    def __init__(self, folder):
+    def __init__(self, folder, read_grid: Callable, write_grid: Callable):
         self.folder = Path(folder)
+        self.read_grid, self.write_grid = read_grid, write_grid
         self.reused = []
 
     def load_grid(self, key: str):
         """The stages 1-5 Dataset stored under ``key``, or None (absent, another key, unreadable: a warning)."""
-        from evaluation.efe_analysis import open_analysis
-
         path = self.folder / "grid.nc"
         if not path.exists():
             return None
         try:
-            ds = open_analysis(path)
+            ds = self.read_grid(path)
             stored = ds.attrs.get("checkpoint_key")
         except ValueError as err:
             warnings.warn(f"ignoring checkpoint {path}: {err}", stacklevel=2)
@@ -108,11 +113,9 @@ class Checkpoint:
         return ds
 
     def save_grid(self, ds, key: str) -> None:
-        """Store the stages 1-5 Dataset under ``key`` (atomically)."""
-        from evaluation.efe_analysis import write_analysis
-
+        """Store the stages 1-5 Dataset under ``key`` (``write_grid`` writes atomically)."""
         self.folder.mkdir(parents=True, exist_ok=True)
-        write_analysis(ds.assign_attrs(checkpoint_key=key), self.folder / "grid.nc")
+        self.write_grid(ds.assign_attrs(checkpoint_key=key), self.folder / "grid.nc")
 
     def _pair_path(self, backend: str, approximation: str) -> Path:
         return self.folder / f"regret_{backend}_{approximation}.json"

@@ -556,7 +556,7 @@ def analyze_efe(
     from evaluation.analysis_checkpoint import Checkpoint, grid_key
     from evaluation.scenarios import get_scenario
 
-    store = Checkpoint(checkpoint) if checkpoint is not None else None
+    store = Checkpoint(checkpoint, open_analysis, write_analysis) if checkpoint is not None else None
     key_fit, key_ref, key_efe = jax.random.split(jax.random.PRNGKey(config.seed), 3)
     key = grid_key(config, instance, precision) if store is not None else None
     grid = store.load_grid(key) if store is not None else None
