@@ -17,6 +17,7 @@ file (another configuration, a corrupt or foreign file) is recomputed with a
 warning, never trusted and never a crash.
 """
 
+import functools
 import hashlib
 import json
 import warnings
@@ -36,8 +37,12 @@ REGRET_FIELDS = ("regret_runs", "regret_steps", "runner_options")
 RUN_FIELDS = ("scenario", "seed", "regret_runs", "regret_steps", "gamma", "n_samples", "model", "model_options")
 
 
+@functools.cache
 def source_digest() -> str:
-    """SHA-256 of the project's source (every ``.py`` file of its packages): a changed line is another analysis."""
+    """SHA-256 of the project's source (every ``.py`` file of its packages): a changed line is another analysis.
+
+    Read once per process (the code a process runs is the code it loaded), not once per key.
+    """
     root = Path(__file__).resolve().parent.parent
     h = hashlib.sha256()
     for package in PACKAGES:

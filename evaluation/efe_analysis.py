@@ -507,8 +507,10 @@ def regret_stage(scenario, instance, config: AnalysisConfig, bar=None, checkpoin
         return regret, seconds
     for i, name in enumerate(config.backends):
         for j, approx in enumerate(config.approximations):
-            key = regret_key(config, instance, precision, name, approx) if checkpoint is not None else None
-            stored = checkpoint.load_regret(name, approx, key, config.regret_runs) if checkpoint is not None else None
+            stored = key = None
+            if checkpoint is not None:
+                key = regret_key(config, instance, precision, name, approx)
+                stored = checkpoint.load_regret(name, approx, key, config.regret_runs)
             if stored is None:
                 if bar is not None:
                     bar.set_postfix_str(f"regret {name}/{approx}")
@@ -549,7 +551,7 @@ def analyze_efe(
 
     ``checkpoint`` (a folder, or None for none) keeps the Dataset of stages
     1-5 and each pair's regret as they are computed, and reuses those whose
-    options, instance, precision and package versions match
+    options, instance, precision, package versions and source match
     (:mod:`evaluation.analysis_checkpoint`): an interrupted analysis resumes
     where it stopped.
     """
@@ -591,7 +593,7 @@ def analyze_efe(
 def with_regret(ds: xr.Dataset, regret: np.ndarray, seconds: np.ndarray) -> xr.Dataset:
     """``ds`` with the regret stage's ``final_regret`` (backend, approximation, regret_run) and ``regret_seconds``."""
     ds = ds.drop_vars(["final_regret", "regret_seconds", "regret_run"], errors="ignore")
-    ds.attrs.pop("checkpoint_key", None)
+    ds.attrs = {k: v for k, v in ds.attrs.items() if k != "checkpoint_key"}  # a new dict: the caller's stays as it was
     ds = ds.assign(
         final_regret=(("backend", "approximation", "regret_run"), regret),
         regret_seconds=(("backend", "approximation"), seconds),

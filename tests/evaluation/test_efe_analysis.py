@@ -59,6 +59,7 @@ def test_regret_of_a_pair_is_its_experiment_and_resumes_from_its_checkpoint(smal
     A corrupt pair file and a grid of other options are recomputed with a
     warning, to the same numbers.
     """
+    import dataclasses
     import json
     import warnings
 
@@ -103,7 +104,7 @@ def test_regret_of_a_pair_is_its_experiment_and_resumes_from_its_checkpoint(smal
     np.testing.assert_allclose(mended["final_regret"].values, ds["final_regret"].values, rtol=1e-12)
     assert json.loads(mended.attrs["reused_checkpoints"]) == ["grid.nc", pairs[0]]
 
-    other = AnalysisConfig(**{**config.__dict__, "keep_draws": 5})  # another grid (same shapes: no compilation); the pairs match
+    other = dataclasses.replace(config, keep_draws=5)  # another grid (same shapes: no compilation); the pairs match
     with pytest.warns(UserWarning, match="other analysis options"):
         fresh = analyze_efe(small, other, progress=False, checkpoint=folder)
     assert json.loads(fresh.attrs["reused_checkpoints"]) == pairs
