@@ -129,7 +129,7 @@ class AnalysisConfig:
     scenario: str = "dynamic"
     n_runs: int = 2
     state_steps: tuple = (5, 20, 50)
-    backends: tuple = ("laplace", "laplace-batch", "nuts", "vi")
+    backends: tuple = ("laplace", "laplace-batch", "nuts", "vi", "smc")
     approximations: tuple = METHODS
     gamma: float = 30.0
     n_samples: int = 1024
