@@ -78,6 +78,9 @@ def add_parser(sub) -> None:
 def handle(args) -> int:
     from pathlib import Path
 
+    from evaluation.cli.model_catalog import check_model_name
+
+    check_model_name(args.model)  # before JAX loads: a wrong name answers at once
     from bandits.files import check_output_path, write_text
     from evaluation.efe_analysis import AnalysisConfig, analyze_efe, summary_markdown, summary_table, write_analysis
     from evaluation.efe_plots import plot_all

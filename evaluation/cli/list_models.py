@@ -12,9 +12,9 @@ def add_parser(sub) -> None:
 
 
 def handle(args) -> int:
-    from models import MODELS
+    from evaluation.cli.model_catalog import model_catalog  # no JAX: the listing answers at once
 
-    for name, model in MODELS.items():
+    for name, model in model_catalog().items():
         hyper = ", ".join(f"{k}={v}" for k, v in model.hyperparameters.items()) or "none"
         kinds = [k for k, on in (("binary", model.binary), ("pooled", model.pooled), ("softmax layout", model.softmax_layout)) if on]
         print(f"{name}: {model.description}")

@@ -85,6 +85,9 @@ def handle(args) -> int:
         raise ValueError(f"--steps must be positive, got {args.steps}")
     if args.backend is not None:
         check_backend(args.backend)
+    from evaluation.cli.model_catalog import check_model_name
+
+    check_model_name(args.model)
     from bandits.files import check_output_path
 
     check_output_path(args.out, what="--out")

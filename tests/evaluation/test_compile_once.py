@@ -112,7 +112,7 @@ def test_a_second_sweep_cell_with_other_hyperparameters_compiles_nothing(tmp_pat
 
 
 def test_the_cli_parses_and_lists_scenarios_without_importing_jax():
-    """``aif-cmab --help`` and argument errors are answered before JAX, NumPyro or xarray load."""
+    """``aif-cmab --help``, ``aif-cmab models`` and argument errors are answered before JAX, NumPyro or xarray load."""
     out = _run(
         "import sys\n"
         "from evaluation.cli import build_parser\n"
@@ -122,9 +122,15 @@ def test_the_cli_parses_and_lists_scenarios_without_importing_jax():
     assert out.strip() == "[]"
     bad = subprocess.run([sys.executable, "-m", "evaluation.cli", "run", "--runs", "many"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "invalid int value" in bad.stderr
-    for argv in (["run", "--runs", "0"], ["run", "--backend", "hmc"]):
+    for argv, code in (
+        (["run", "--runs", "0"], 2),
+        (["run", "--backend", "hmc"], 2),
+        (["run", "--model", "softmax"], 2),
+        (["analyze-efe", "--model", "softmax"], 2),
+        (["models"], 0),
+    ):
         out = _run(f"import sys\nfrom evaluation.cli import main\ncode = main({argv!r})\nprint(code, 'jax' in sys.modules)\n")
-        assert out.strip().endswith("2 False"), (argv, out)
+        assert out.strip().endswith(f"{code} False"), (argv, out)
 
 
 def test_scenario_default_policies_are_the_registered_ones():
