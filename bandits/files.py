@@ -102,6 +102,22 @@ def save_figure(fig, path, **savefig_kwargs) -> Path:
     return path
 
 
+def check_input_path(path, *, what: str = "input file") -> Path:
+    """Refuse, before any work, a ``path`` to read that does not exist or is a folder.
+
+    Raises
+    ------
+    ValueError
+        ``no such {what}: {path}``, or that it is a folder.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"no such {what}: {path}")
+    if path.is_dir():
+        raise ValueError(f"{what} {path} is a folder, not a file")
+    return path
+
+
 def check_output_path(path, *, what: str = "output file", folder: bool = False) -> Path:
     """Refuse, before any work, a ``path`` that cannot be written.
 

@@ -78,15 +78,24 @@ def add_parser(sub) -> None:
 def handle(args) -> int:
     from pathlib import Path
 
-    from evaluation.cli.model_catalog import check_model_name
-
-    check_model_name(args.model)  # before JAX loads: a wrong name answers at once
     from bandits.files import check_output_path, write_text
-    from evaluation.efe_analysis import AnalysisConfig, analyze_efe, summary_markdown, summary_table, write_analysis
-    from evaluation.efe_plots import plot_all
+    from evaluation.cli import catalog
+    from inference.backends import check_backend
 
     def names(text):
         return tuple(s.strip() for s in text.split(",") if s.strip())
+
+    # The checks that need no JAX first: a wrong name answers at once (evaluation.cli.catalog).
+    catalog.check_model_name(args.model)
+    for name in names(args.backends or ""):
+        check_backend(name)
+    for name in names(args.approximations):
+        catalog.check_approximation_name(name)
+    catalog.check_seed_value(args.seed, "--seed")
+    catalog.check_instance_spec(args.instance)
+    check_output_path(args.out, what="--out", folder=True)
+    from evaluation.efe_analysis import AnalysisConfig, analyze_efe, summary_markdown, summary_table, write_analysis
+    from evaluation.efe_plots import plot_all
 
     sizes = dict(n_runs=2, state_steps="5,20,50", regret_runs=10, regret_steps=40, keep_draws=args.keep_draws)
     if args.full:

@@ -30,15 +30,15 @@ def add_parser(sub) -> None:
 
 def handle(args) -> int:
     from bandits.files import check_output_path, write_json
-    from evaluation.bench import format_table, run_bench
-
-    t0 = time.perf_counter()
     from inference.backends import check_backend
 
+    t0 = time.perf_counter()
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     for name in backends:
         check_backend(name)
     out = check_output_path(args.out, what="--out")
+    from evaluation.bench import format_table, run_bench
+
     result = run_bench(quick=args.quick, naive=not args.no_naive, naive_path=args.naive, backends=backends)
     result["bench_seconds"] = time.perf_counter() - t0
     write_json(out, result)

@@ -12,7 +12,7 @@ def add_parser(sub) -> None:
 
 
 def handle(args) -> int:
-    from evaluation.cli.model_catalog import model_catalog  # no JAX: the listing answers at once
+    from evaluation.cli.catalog import model_catalog  # no JAX: the listing answers at once
 
     for name, model in model_catalog().items():
         hyper = ", ".join(f"{k}={v}" for k, v in model.hyperparameters.items()) or "none"

@@ -21,11 +21,13 @@ def add_parser(sub) -> None:
 def handle(args) -> int:
     from pathlib import Path
 
-    from bandits.files import check_output_path
+    from bandits.files import check_input_path, check_output_path
+
+    check_input_path(args.results, what="results file")
+    out = str(check_output_path(args.out or Path(args.results).with_suffix(".png"), what="--out"))
     from evaluation.plots import plot_cumulative_regret
     from evaluation.results import open_results
 
-    out = str(check_output_path(args.out or Path(args.results).with_suffix(".png"), what="--out"))
     ds = open_results(args.results)
     scenario = ds.attrs.get("scenario", "")
     variable = {"realized": "realized_regret", "site": "site_regret", "pseudo": "cumulative_regret"}[args.regret]

@@ -26,12 +26,19 @@ def add_parser(sub) -> None:
 def handle(args) -> int:
     from pathlib import Path
 
-    from bandits.files import check_output_path
+    from bandits.files import check_input_path, check_output_path
+
+    check_output_path(args.out or Path(args.results) / "REPORT.md", what="--out")
+    for name in ("stationary", "dynamic"):  # the two results the report reads, checked before anything loads
+        check_input_path(Path(args.results) / f"{name}.nc", what="results file")
+    if args.instance not in (None, "none"):
+        from evaluation.cli.catalog import check_instance_spec
+
+        check_instance_spec(args.instance)
     from bandits.scene import open_instance_dataset
     from bandits.scene.default import instance_path
     from evaluation.report import write_report
 
-    check_output_path(args.out or Path(args.results) / "REPORT.md", what="--out")
     if args.instance is None:  # the instance the results record: the default one, if they were run on it
         instance_ds = recorded_instance(Path(args.results))
     elif args.instance == "none":

@@ -77,7 +77,11 @@ def add_parser(sub) -> None:
 
 
 def handle(args) -> int:
-    from inference.backends import check_backend  # imports no JAX: the cheapest checks come first
+    # Every check that needs no JAX comes first, so that a wrong argument answers at once (evaluation.cli.catalog).
+    from bandits.files import check_output_path
+    from evaluation.cli import catalog
+    from evaluation.scenarios import get_scenario
+    from inference.backends import check_backend
 
     if args.runs is not None and args.runs <= 0:
         raise ValueError(f"--runs must be positive, got {args.runs}")
@@ -85,38 +89,27 @@ def handle(args) -> int:
         raise ValueError(f"--steps must be positive, got {args.steps}")
     if args.backend is not None:
         check_backend(args.backend)
-    from evaluation.cli.model_catalog import check_model_name
-
-    check_model_name(args.model)
-    from bandits.files import check_output_path
-
+    catalog.check_model_name(args.model)
+    catalog.check_mode(args.mode)
+    catalog.check_approximation_name(args.efe)
+    catalog.check_seed_value(args.seed, "--seed")
     check_output_path(args.out, what="--out")
-    from bandits.environment import MODES
+    catalog.check_instance_spec(args.instance)
+    scenario = get_scenario(args.scenario)  # a valid scenario is checked against the registries (imports JAX)
+    check_backend(args.backend or scenario.backend)
+    if args.policies is not None:
+        catalog.check_policy_names(args.policies, extra=scenario.policies)
+    model_options = parse_options(args.model_option, flag="--model-option")
+    backend_options = parse_options(args.backend_option)
+
+    from bandits.policies import parse_policies
     from evaluation.experiment import run_scenario
     from evaluation.results import final_regret_table, trouble_lines, write_netcdf
-
-    if args.mode is not None and args.mode not in MODES:
-        raise ValueError(f"unknown mode {args.mode!r}; choose one of {', '.join(MODES)}")
-    from inference.validation import check_seed
-
-    if args.seed is not None:
-        check_seed(args.seed, "--seed")
-    from bandits.policies import parse_policies
-    from evaluation.scenarios import get_scenario
-    from inference.outcome_integrals import get_integrals
-
-    # Check every name before the (possibly slow) instance is built.
-    scenario = get_scenario(args.scenario)
-    check_backend(args.backend or scenario.backend)
     from models import get_model
 
-    get_model(args.model)
-    model_options = parse_options(args.model_option, flag="--model-option")
-    if args.efe is not None:
-        get_integrals(args.efe)
-    backend_options = parse_options(args.backend_option)
+    get_model(args.model)  # the model's contract, checked on its first use
     if args.policies is not None:
-        parse_policies(args.policies, extra=scenario.policies)
+        parse_policies(args.policies, extra=scenario.policies)  # an empty or repeated list
     t0 = time.perf_counter()
     instance = named_instance(args.instance)
     ds = run_scenario(

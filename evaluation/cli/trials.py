@@ -24,13 +24,16 @@ def add_parser(sub) -> None:
 
 def handle(args) -> int:
     from bandits.files import check_output_path
+    from evaluation.cli.catalog import check_instance_spec
+
+    if args.runs is not None and args.runs < 2:
+        raise ValueError(f"--runs must be at least 2, got {args.runs}")
+    check_output_path(args.out, what="--out")
+    check_instance_spec(args.instance)
     from bandits.netcdf import write_netcdf
     from evaluation.trials import load_trials, run_trials
 
-    check_output_path(args.out, what="--out")
     trials = load_trials(args.grid)
-    if args.runs is not None and args.runs < 2:
-        raise ValueError(f"--runs must be at least 2, got {args.runs}")
     t0 = time.perf_counter()
     ds = run_trials(trials, instance=named_instance(args.instance), n_runs=args.runs, progress=not args.quiet, precision=args.precision)
     path = write_netcdf(ds, args.out)

@@ -126,7 +126,17 @@ def test_the_cli_parses_and_lists_scenarios_without_importing_jax():
         (["run", "--runs", "0"], 2),
         (["run", "--backend", "hmc"], 2),
         (["run", "--model", "softmax"], 2),
+        (["run", "--efe", "MC"], 2),
+        (["run", "--mode", "labels"], 2),
+        (["run", "--seed", "-1"], 2),
+        (["run", "--instance", "nowhere.nc"], 2),
         (["analyze-efe", "--model", "softmax"], 2),
+        (["analyze-efe", "--backends", "hmc"], 2),
+        (["analyze-efe", "--approximations", "laplace,MC"], 2),
+        (["bench", "--backends", "hmc"], 2),
+        (["trials", "--runs", "1"], 2),
+        (["plot", "nowhere.nc"], 2),
+        (["report", "nowhere"], 2),
         (["models"], 0),
     ):
         out = _run(f"import sys\nfrom evaluation.cli import main\ncode = main({argv!r})\nprint(code, 'jax' in sys.modules)\n")
