@@ -4,7 +4,7 @@ from pathlib import Path
 
 import xarray as xr
 
-from bandits.files import atomic_path
+from bandits.files import atomic_path, check_input_path
 
 __all__ = ["atomic_path", "write_netcdf"]
 
@@ -26,11 +26,7 @@ def open_netcdf(path, what: str, *, hint: str | None = None, load: bool = True) 
         is not readable netCDF (empty, truncated, another format), with
         ``hint`` appended when given.
     """
-    path = Path(path)
-    if not path.exists():
-        raise ValueError(f"no such {what}: {path}")
-    if path.is_dir():
-        raise ValueError(f"{what} {path} is a folder, not a netCDF file")
+    path = check_input_path(path, what=what)
     try:
         ds = xr.open_dataset(path, engine="netcdf4")
         if load:

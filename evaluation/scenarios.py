@@ -290,8 +290,8 @@ def available_scenarios() -> dict:
     return found
 
 
-def get_scenario(name) -> Scenario:
-    """The scenario called ``name``, or read from ``name`` when it is a path to a TOML file.
+def scenario_path(name) -> Path:
+    """The TOML file of the scenario ``name`` (a packaged or ``$AIF_CMAB_SCENARIOS`` name, or a path), found without reading it.
 
     Raises
     ------
@@ -300,11 +300,31 @@ def get_scenario(name) -> Scenario:
     """
     name = str(name)
     if name.endswith(".toml") or os.sep in name:
-        return load_scenario(name)
+        return Path(name)
     known = available_scenarios()
     if name not in known:
         raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(known)} or give a .toml file")
-    return load_scenario(known[name])
+    return known[name]
+
+
+def get_scenario(name) -> Scenario:
+    """The scenario called ``name``, or read from ``name`` when it is a path to a TOML file.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name; the message lists the known ones.
+    """
+    return load_scenario(scenario_path(name))
+
+
+def scenario_policy_labels(name) -> tuple[str, ...]:
+    """The policy labels scenario ``name`` runs, read from its TOML alone (no JAX: the CLI checks ``--policies`` with them).
+
+    The same as ``tuple(get_scenario(name).policies)`` for a valid file; the file's other checks are :func:`load_scenario`'s.
+    """
+    table = read_toml(scenario_path(name), "scenario file").get("policies")
+    return tuple(table) if isinstance(table, dict) else DEFAULT_POLICIES
 
 
 def packaged_targets() -> tuple[str, ...]:

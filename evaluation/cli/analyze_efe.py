@@ -94,9 +94,15 @@ def handle(args) -> int:
     catalog.check_seed_value(args.seed, "--seed")
     catalog.check_instance_spec(args.instance)
     check_output_path(args.out, what="--out", folder=True)
-    from evaluation.efe_analysis import AnalysisConfig, analyze_efe, summary_markdown, summary_table, write_analysis
-    from evaluation.efe_plots import plot_all
-
+    for flag, value, minimum in (
+        ("--runs", args.runs, 1),
+        ("--regret-runs", args.regret_runs, 0),
+        ("--regret-steps", args.regret_steps, 1),
+        ("--reference-draws", args.reference_draws, 1),
+        ("--keep-draws", args.keep_draws, 0),
+    ):
+        if value is not None and value < minimum:
+            raise ValueError(f"{flag} must be at least {minimum}, got {value}")
     sizes = dict(n_runs=2, state_steps="5,20,50", regret_runs=10, regret_steps=40, keep_draws=args.keep_draws)
     if args.full:
         sizes.update(n_runs=10, state_steps="5,20,50,100,149", regret_runs=100, regret_steps=150)
@@ -120,6 +126,10 @@ def handle(args) -> int:
         sizes["state_steps"] = tuple(int(s) for s in names(sizes["state_steps"]))
     except ValueError:
         raise ValueError(f"--state-steps must be comma-separated integers, got {sizes['state_steps']!r}") from None
+    if not sizes["state_steps"] or min(sizes["state_steps"]) < 1:
+        raise ValueError(f"--state-steps must be steps >= 1 (a state after at least one decision), got {args.state_steps!r}")
+    from evaluation.efe_analysis import AnalysisConfig, analyze_efe, summary_markdown, summary_table, write_analysis
+    from evaluation.efe_plots import plot_all
     from inference.backends import batch_backends, default_backend, keeps_history
 
     online = default_backend(args.model)

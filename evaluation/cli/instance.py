@@ -46,10 +46,14 @@ def add_parser(sub) -> None:
 
 def handle(args) -> int:
     from bandits.files import check_output_path
+    from evaluation.cli.catalog import check_instance_spec
+
+    check_output_path(args.out, what="--out", folder=args.instance_command == "plot")
+    if args.instance_command == "plot":
+        check_instance_spec(args.instance)  # before JAX loads
     from bandits.scene import build_instance, open_instance_dataset, open_scene, parse_sites, read_cluster_map, write_instance
     from evaluation.scene_plots import instance_figures
 
-    check_output_path(args.out, what="--out", folder=args.instance_command == "plot")
     if args.instance_command == "plot":
         from bandits.scene.default import instance_path
 

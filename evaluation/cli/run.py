@@ -80,7 +80,7 @@ def handle(args) -> int:
     # Every check that needs no JAX comes first, so that a wrong argument answers at once (evaluation.cli.catalog).
     from bandits.files import check_output_path
     from evaluation.cli import catalog
-    from evaluation.scenarios import get_scenario
+    from evaluation.scenarios import get_scenario, scenario_policy_labels
     from inference.backends import check_backend
 
     if args.runs is not None and args.runs <= 0:
@@ -95,10 +95,10 @@ def handle(args) -> int:
     catalog.check_seed_value(args.seed, "--seed")
     check_output_path(args.out, what="--out")
     catalog.check_instance_spec(args.instance)
+    if args.policies is not None:
+        catalog.check_policy_names(args.policies, extra=scenario_policy_labels(args.scenario))
     scenario = get_scenario(args.scenario)  # a valid scenario is checked against the registries (imports JAX)
     check_backend(args.backend or scenario.backend)
-    if args.policies is not None:
-        catalog.check_policy_names(args.policies, extra=scenario.policies)
     model_options = parse_options(args.model_option, flag="--model-option")
     backend_options = parse_options(args.backend_option)
 

@@ -22,12 +22,14 @@ def add_parser(sub) -> None:
 
 
 def handle(args) -> int:
-    from bandits.files import check_output_path
-    from evaluation.sweep import load_spec, run_sweep
+    from bandits.files import check_input_path, check_output_path
 
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be positive, got {args.workers}")
     check_output_path(args.out, what="--out", folder=True)
+    check_input_path(args.spec, what="sweep spec")  # before Dask and JAX load
+    from evaluation.sweep import load_spec, run_sweep
+
     spec = load_spec(args.spec)
     summary = run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler, progress=not args.quiet, timeout=args.timeout)
     print(

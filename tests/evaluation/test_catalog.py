@@ -7,6 +7,7 @@ from bandits.policies import parse_policies
 from bandits.scene.default import INSTANCE_NAMES
 from evaluation.cli import catalog, main
 from evaluation.cli.catalog import BUILTIN_MODELS, ModelInfo, check_model_name, model_catalog
+from evaluation.scenarios import get_scenario, packaged_scenario_names, scenario_policy_labels
 from inference.outcome_integrals import APPROXIMATIONS, get_integrals
 from inference.validation import MAX_SEED, check_seed
 from models import MODELS, SOFTMAX_ARM, get_model, register_model
@@ -91,3 +92,10 @@ def test_valid_names_pass_and_a_missing_instance_file_is_named(tmp_path):
     missing = tmp_path / "nowhere.nc"
     assert _message(catalog.check_instance_spec, str(missing)) == f"no such instance file: {missing} (or give one of cuprite, gaussian)"
     assert _message(catalog.check_mode, "labels") == "unknown mode 'labels'; choose one of label, model"
+
+
+def test_the_policy_labels_read_from_the_toml_are_the_loaded_scenarios():
+    """``scenario_policy_labels`` reads the TOML alone; the loaded scenario has the same labels, in order."""
+    for name in packaged_scenario_names():
+        assert scenario_policy_labels(name) == tuple(get_scenario(name).policies), name
+    assert "egreedy (running)" in scenario_policy_labels("dynamic")
