@@ -262,6 +262,7 @@ def run_bench(
             "python": platform.python_version(),
             "jax": jax.__version__,
             "devices": [str(d) for d in jax.devices()],
+            "device_kind": jax.devices()[0].device_kind,
             "cpus": os.cpu_count(),
         }
     }
@@ -353,5 +354,10 @@ def format_table(result: dict) -> str:
             )
     width = max(len(r[0]) for r in rows)
     lines = [f"{'benchmark':<{width}}  {'measured':>16}  target", "-" * (width + 34)]
+    machine = result.get("machine")
+    if machine:  # the device first: a number means little without it
+        kind = f" ({machine['device_kind']})" if machine.get("device_kind") else ""
+        devices = ", ".join(machine["devices"])
+        lines.insert(0, f"device: {devices}{kind}; {machine['cpus']} CPU cores; JAX {machine['jax']}, Python {machine['python']}")
     lines += [f"{a:<{width}}  {b:>16}  {c}" for a, b, c in rows]
     return "\n".join(lines)

@@ -60,6 +60,10 @@ def test_scaling_and_table_run_on_tiny_sizes():
         "naive": {"naive_decision_s": 10.0, "speedup": 5000.0},
     }
     table = format_table(fake)
+    assert table.startswith("benchmark")  # no machine recorded: no device line
+    fake["machine"] = {"python": "3.12.1", "jax": "0.12.1", "devices": ["cuda:0"], "device_kind": "NVIDIA H100", "cpus": 16}
+    table = format_table(fake)
+    assert table.splitlines()[0] == "device: cuda:0 (NVIDIA H100); 16 CPU cores; JAX 0.12.1, Python 3.12.1"
     assert "2.00 ms" in table and "<= 1 ms" in table and "5000x" in table and "ts K=3" in table
     assert "<= 1 ms: missed" in table and "<= 20 s: missed" in table and ">= 1000x: met" in table
     fake["backends"] = {
