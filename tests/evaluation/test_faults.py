@@ -99,7 +99,11 @@ def test_a_signal_during_a_cli_write_keeps_the_old_file(tmp_path, sig, status):
         def slow(self, text, **kw):  # the write starts, then the process is signalled
             open(self, "w").write(text[:3])
             print("writing", flush=True)
-            time.sleep(60)
+            # Short sleeps, as a real write is many short calls: a signal that the kernel hands to another
+            # thread (JAX's pools are running) does not cut a long sleep short, and Python runs its handler
+            # in the main thread only when that thread next runs bytecode.
+            for _ in range(600):
+                time.sleep(0.1)
 
         Path.write_text = slow
         cli.run_bench = lambda **kw: {{"bench": 1}}
