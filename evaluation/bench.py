@@ -257,12 +257,13 @@ def run_bench(
 
     (e) times :mod:`evaluation.reference` (or the module at ``naive_path``) unless ``naive`` is false.
     """
+    devices = jax.devices()
     result = {
         "machine": {
             "python": platform.python_version(),
             "jax": jax.__version__,
-            "devices": [str(d) for d in jax.devices()],
-            "device_kind": jax.devices()[0].device_kind,
+            "devices": [str(d) for d in devices],
+            "device_kind": devices[0].device_kind,
             "cpus": os.cpu_count(),
         }
     }

@@ -204,7 +204,7 @@ def load_scenario(path) -> Scenario:
         targets = ()
     elif not targets or not isinstance(targets, list) or not all(isinstance(t, str) for t in targets):
         raise ValueError(f"{path}: preference.targets must be a non-empty list of label names")
-    policies = raw.get("policies", {name: {} for name in DEFAULT_POLICIES})
+    policies = _policy_table(raw)
     n_steps = _integer(raw, "n_steps", path)
     scenario = Scenario(
         name=str(raw.get("name", path.stem)),
@@ -323,8 +323,13 @@ def scenario_policy_labels(name) -> tuple[str, ...]:
 
     The same as ``tuple(get_scenario(name).policies)`` for a valid file; the file's other checks are :func:`load_scenario`'s.
     """
-    table = read_toml(scenario_path(name), "scenario file").get("policies")
-    return tuple(table) if isinstance(table, dict) else DEFAULT_POLICIES
+    table = _policy_table(read_toml(scenario_path(name), "scenario file"))
+    return tuple(table) if isinstance(table, dict) else DEFAULT_POLICIES  # not a table: load_scenario says so
+
+
+def _policy_table(raw: dict):
+    """A scenario file's ``[policies]`` table: label -> hyperparameters, every default policy when it has none."""
+    return raw.get("policies", {name: {} for name in DEFAULT_POLICIES})
 
 
 def packaged_targets() -> tuple[str, ...]:

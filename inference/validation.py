@@ -4,14 +4,25 @@ Shape checks always run (shapes are static). Value checks (NaN, range) run
 only on concrete arrays: inside a traced function the values are unknown.
 """
 
-import jax
+from __future__ import annotations
+
+import sys
+from typing import TYPE_CHECKING
+
 import numpy as np
-from jax import Array
+
+if TYPE_CHECKING:
+    from jax import Array
 
 
 def is_concrete(x) -> bool:
-    """True when ``x`` holds values now (not a tracer inside jit/vmap/scan)."""
-    return not isinstance(x, jax.core.Tracer)
+    """True when ``x`` holds values now (not a tracer inside jit/vmap/scan).
+
+    Without JAX loaded nothing can be a tracer, so this module imports no JAX:
+    the CLI checks its arguments with it before JAX loads.
+    """
+    jax = sys.modules.get("jax")
+    return jax is None or not isinstance(x, jax.core.Tracer)
 
 
 def check_context(context: Array, n_features: int, *, name: str = "context", batch_shape=None) -> None:

@@ -81,6 +81,7 @@ def handle(args) -> int:
     from bandits.files import check_output_path, write_text
     from evaluation.cli import catalog
     from inference.backends import check_backend
+    from inference.validation import check_seed  # imports no JAX
 
     def names(text):
         return tuple(s.strip() for s in text.split(",") if s.strip())
@@ -91,7 +92,8 @@ def handle(args) -> int:
         check_backend(name)
     for name in names(args.approximations):
         catalog.check_approximation_name(name)
-    catalog.check_seed_value(args.seed, "--seed")
+    if args.seed is not None:
+        check_seed(args.seed, "--seed")
     catalog.check_instance_spec(args.instance)
     check_output_path(args.out, what="--out", folder=True)
     for flag, value, minimum in (

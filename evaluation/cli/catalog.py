@@ -1,7 +1,7 @@
 """The names the CLI checks before any work, without importing JAX, NumPyro or xarray.
 
 ``aif-cmab models`` and a wrong ``--model``, ``--efe``, ``--mode``,
-``--policies``, ``--instance`` or ``--seed`` answer from these tables in a
+``--policies`` or ``--instance`` answer from these tables in a
 fraction of a second; importing the registries would load JAX and NumPyro
 first (one to several seconds). The tables repeat what the registries hold
 (:data:`models.MODELS`, :data:`inference.outcome_integrals.APPROXIMATIONS`,
@@ -27,8 +27,6 @@ APPROXIMATION_NAMES = ("laplace", "mc", "unscented", "probit", "laplace-bridge")
 MODES = ("label", "model")
 #: The instances known by name (:data:`bandits.scene.default.INSTANCE_NAMES`).
 INSTANCE_NAMES = ("cuprite", "gaussian")
-#: Largest seed (:data:`inference.validation.MAX_SEED`).
-MAX_SEED = 2**63 - 1
 
 
 class ModelInfo(NamedTuple):
@@ -117,9 +115,3 @@ def check_instance_spec(spec: str) -> None:
 
     if str(spec) not in INSTANCE_NAMES and not Path(spec).exists():
         raise ValueError(f"no such instance file: {Path(spec)} (or give one of {', '.join(INSTANCE_NAMES)})")
-
-
-def check_seed_value(value, flag: str = "--seed") -> None:
-    """Raise ``ValueError`` for a seed outside ``0..2^63 - 1`` (``None`` accepted), as :func:`inference.validation.check_seed` does."""
-    if value is not None and not 0 <= value <= MAX_SEED:
-        raise ValueError(f"{flag} must be an integer in 0..2**63 - 1, got {value!r}")

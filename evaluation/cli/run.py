@@ -82,6 +82,7 @@ def handle(args) -> int:
     from evaluation.cli import catalog
     from evaluation.scenarios import get_scenario, scenario_policy_labels
     from inference.backends import check_backend
+    from inference.validation import check_seed  # imports no JAX
 
     if args.runs is not None and args.runs <= 0:
         raise ValueError(f"--runs must be positive, got {args.runs}")
@@ -92,7 +93,8 @@ def handle(args) -> int:
     catalog.check_model_name(args.model)
     catalog.check_mode(args.mode)
     catalog.check_approximation_name(args.efe)
-    catalog.check_seed_value(args.seed, "--seed")
+    if args.seed is not None:
+        check_seed(args.seed, "--seed")
     check_output_path(args.out, what="--out")
     catalog.check_instance_spec(args.instance)
     if args.policies is not None:

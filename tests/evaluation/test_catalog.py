@@ -9,7 +9,6 @@ from evaluation.cli import catalog, main
 from evaluation.cli.catalog import BUILTIN_MODELS, ModelInfo, check_model_name, model_catalog
 from evaluation.scenarios import get_scenario, packaged_scenario_names, scenario_policy_labels
 from inference.outcome_integrals import APPROXIMATIONS, get_integrals
-from inference.validation import MAX_SEED, check_seed
 from models import MODELS, SOFTMAX_ARM, get_model, register_model
 from models.registry import _UNCHECKED
 
@@ -52,7 +51,6 @@ def test_the_name_tables_are_the_registries():
     assert catalog.APPROXIMATION_NAMES == tuple(APPROXIMATIONS)
     assert catalog.MODES == tuple(MODES)
     assert catalog.INSTANCE_NAMES == tuple(INSTANCE_NAMES)
-    assert catalog.MAX_SEED == MAX_SEED
 
 
 def _message(fn, *args, **kwargs) -> str:
@@ -70,8 +68,6 @@ def _message(fn, *args, **kwargs) -> str:
             lambda: catalog.check_policy_names("aif, thompson", extra=("egreedy (running)",)),
             lambda: parse_policies("aif, thompson", extra=("egreedy (running)",)),
         ),
-        (lambda: catalog.check_seed_value(-1, "seed"), lambda: check_seed(-1, "seed")),
-        (lambda: catalog.check_seed_value(2**63, "seed"), lambda: check_seed(2**63, "seed")),
     ],
 )
 def test_a_wrong_name_gets_the_registry_message(cheap, registry):
@@ -85,7 +81,6 @@ def test_valid_names_pass_and_a_missing_instance_file_is_named(tmp_path):
     for mode in MODES:
         catalog.check_mode(mode)
     catalog.check_policy_names("aif,ts, egreedy (running)", extra=("egreedy (running)",))
-    catalog.check_seed_value(MAX_SEED)
     (tmp_path / "mine.nc").write_bytes(b"")
     for spec in (*INSTANCE_NAMES, str(tmp_path / "mine.nc")):
         catalog.check_instance_spec(spec)
