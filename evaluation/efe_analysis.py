@@ -342,9 +342,9 @@ def reference_draws(
         k_init, k_run = jax.random.split(k)
         start = prior.mean + jnp.sqrt(jnp.diag(prior.cov)) * jax.random.normal(k_init, prior.mean.shape, prior.mean.dtype)
         draws, diverging, accept, steps, step_size, _ = run_nuts(
-            flat,
+            lambda theta, *fields: flat.potential(theta, History(*fields)),
             k_run,
-            hist,
+            tuple(hist),
             start,
             jnp.asarray(0.1, prior.mean.dtype),
             jnp.diag(prior.cov),

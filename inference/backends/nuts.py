@@ -2,17 +2,27 @@ r"""NUTS back-end: posterior draws over the arm's whole history, warm-started st
 
 After each observation NumPyro's NUTS (Hoffman and Gelman 2014, with
 NumPyro's multinomial sampling and dual-averaging step-size and diagonal mass
-adaptation) samples ``p(theta | D_k) ∝ exp(-U(theta))``, ``U`` the NumPyro
+adaptation) samples ``p(u | D_k) ∝ exp(-U(u))``, ``U`` the NumPyro
 program's potential energy on the arm's fixed-capacity history
-(:mod:`inference.model_density`). The functional kernel
+(:mod:`inference.model_density`), in the back-end's coordinates
+(:mod:`inference.coordinates`: the softmax contrasts, with the class means
+drawn exactly, where the model allows them). The functional kernel
 (``numpyro.infer.hmc.hmc``) runs inside one ``lax.scan``, so the back-end
 jits, vmaps over runs and compiles once per experiment.
+
+Dense metric (``dense_metric=True``, the default): before each update the
+Hessian of ``U`` on the new history is taken at the mean of the previous
+update's draws, :math:`\nabla^2 U(\bar u) = L L^T` (the logit-space sum for the
+paper's arm), and NUTS runs in the whitened coordinates
+:math:`z = L^T (u - \bar u)`; a Gaussian posterior is then a standard normal
+there, and the trees are short. NumPyro's diagonal adaptation still runs on
+top, starting from the previous update's.
 
 Warm start: each update begins at the last draw of the previous one, with its
 adapted step size and inverse mass matrix, and runs ``num_warmup`` adaptation
 steps then ``num_samples`` kept draws. The belief is a
-:class:`~inference.belief.SampleBelief` of those draws. Divergent transitions
-are counted, not raised: the runner records them per step.
+:class:`~inference.belief.SampleBelief` of those draws (of the flat latent).
+Divergent transitions are counted, not raised: the runner records them per step.
 """
 
 from typing import NamedTuple
@@ -20,22 +30,25 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 from jax import Array
+from jax.scipy.linalg import solve_triangular
 from numpyro.infer.hmc import hmc
 
 from inference.backends.base import Backend, history_sizes
+from inference.backends.batch_laplace import modified_cholesky
 from inference.belief import GaussianBelief, SampleBelief
+from inference.coordinates import coordinates
 from inference.history import History, append, empty_history
-from inference.model_density import FlatModel
 
 
 class NutsState(NamedTuple):
     """State of one arm: history, draws, and the sampler's warm start."""
 
     history: History
-    draws: Array  # (S, D)
-    position: Array  # (D,)
+    draws: Array  # (S, D) of the flat latent
+    position: Array  # (dim,) the last draw, in the back-end's coordinates
     step_size: Array  # ()
-    inverse_mass: Array  # (D,)
+    inverse_mass: Array  # (dim,) NumPyro's adapted diagonal, in the whitened coordinates
+    centre: Array  # (dim,) the previous draws' mean: where the next update's metric is taken
 
 
 class NutsInfo(NamedTuple):
@@ -47,9 +60,9 @@ class NutsInfo(NamedTuple):
 
 
 def run_nuts(
-    flat: FlatModel,
+    potential,
     key: Array,
-    history: History,
+    args: tuple,
     position,
     step_size,
     inverse_mass,
@@ -59,13 +72,15 @@ def run_nuts(
     max_tree_depth: int,
     target_accept_prob: float = 0.8,
 ):
-    """Run NUTS on ``history`` from ``position``; return the kept states' fields and the adapted sampler."""
+    """Run NUTS on ``potential(z, *args)`` from ``position``; return the kept states' fields and the adapted sampler.
+
+    ``args`` are arrays (NumPyro's ``model_args``), e.g. the fields of a :class:`~inference.history.History`.
+    """
 
     def potential_fn_gen(*fields):
-        return lambda theta: flat.potential(theta, History(*fields))
+        return lambda z: potential(z, *fields)
 
     init_kernel, sample_kernel = hmc(potential_fn_gen=potential_fn_gen, algo="NUTS")
-    args = tuple(history)
     state = init_kernel(
         position,
         num_warmup,
@@ -90,6 +105,16 @@ def run_nuts(
     return draws, diverging, accept, steps, adapted_step, adapted_mass
 
 
+def whitened_potential(coords):
+    r"""``(z, *history fields, centre, L) -> U(centre + L^{-T} z)``: the potential in the coordinates whitened by ``L L^T``."""
+
+    def potential(z, *fields):
+        *hist, centre, chol = fields
+        return coords.potential(centre + solve_triangular(chol.T, z, lower=False), History(*hist))
+
+    return potential
+
+
 def nuts(
     spec,
     *,
@@ -97,6 +122,8 @@ def nuts(
     num_samples: int = 100,
     max_tree_depth: int = 5,
     initial_step_size: float = 0.1,
+    contrast: bool | None = None,
+    dense_metric: bool = True,
 ) -> Backend:
     """The NUTS back-end over ``spec.flat`` with room for ``spec.capacity`` observations per arm.
 
@@ -107,51 +134,68 @@ def nuts(
     num_warmup, num_samples : int
         Adaptation steps and kept draws per update.
     max_tree_depth : int
-        At most ``2^max_tree_depth - 1`` leapfrog steps per draw (vmapped runs wait for the longest). The
-        default 5 (31 steps) halves the cost of 100 vmapped runs against 6 (the longest tree sets each
-        transition's time while the mean is about 13 steps either way) with the same accuracy against a
-        long NUTS run at the default sizes, C = 8, F = 14, D = 126 (README, back-ends).
+        At most ``2^max_tree_depth - 1`` leapfrog steps per draw (vmapped runs wait for the longest).
     initial_step_size : float
         Step size of the first update (adapted from then on).
+    contrast : bool, optional
+        Sample the softmax contrasts and draw the class means exactly (:mod:`inference.coordinates`);
+        the default takes them where the model allows.
+    dense_metric : bool
+        Whiten by the Hessian at the previous draws' mean before each update (the module docstring).
 
     Raises
     ------
     ValueError
-        If a count is not positive, or the spec has no history.
+        If a count is not positive, the spec has no history, or ``contrast=True`` is asked of a model
+        without the softmax layout and the paper's prior.
     """
     flat, capacity, n_features = history_sizes(spec, "nuts")
     if min(num_warmup, num_samples, max_tree_depth) < 1:
-        raise ValueError("num_warmup, num_samples and max_tree_depth must be positive")
+        raise ValueError(f"nuts: num_warmup, num_samples and max_tree_depth must be positive, got {num_warmup}, {num_samples}, {max_tree_depth}")
+    coords = coordinates(spec, contrast, "nuts")
+    potential = whitened_potential(coords)
 
     def init(key, prior: GaussianBelief) -> NutsState:
         dtype = prior.mean.dtype
         # Draws of the prior (from ``key``) stand in until the first observation (the belief is the prior).
         normal = jax.random.normal(key, (num_samples, prior.mean.shape[0]), dtype)
         draws = prior.mean + normal @ jnp.linalg.cholesky(prior.cov).T
+        start = coords.gaussian_from_flat(prior)
         return NutsState(
             empty_history(capacity, n_features, dtype, pooled=flat.pooled),
             draws,
-            prior.mean,
+            start.mean,
             jnp.asarray(initial_step_size, dtype),
-            jnp.diag(prior.cov),
+            jnp.diag(start.cov) if not dense_metric else jnp.ones(coords.dim, dtype),
+            start.mean,
         )
 
     def update(key, state: NutsState, context: Array, outcome: Array, arm: Array | None = None) -> tuple[NutsState, NutsInfo]:
+        dtype = state.position.dtype
+        k_run, k_exact = jax.random.split(key)
         hist = append(state.history, context, outcome, arm)
-        draws, diverging, accept, steps, step_size, mass = run_nuts(
-            flat,
-            key,
-            hist,
-            state.position,
+        centre = state.centre
+        if dense_metric:
+            chol = modified_cholesky(coords.hessian(hist)(centre), flat.log_concave)
+        else:
+            chol = jnp.eye(coords.dim, dtype=dtype)
+        start = (state.position - centre) @ chol  # z = L^T (u - centre)
+        z, diverging, accept, steps, step_size, mass = run_nuts(
+            potential,
+            k_run,
+            (*tuple(hist), centre, chol),
+            start,
             state.step_size,
             state.inverse_mass,
             num_warmup=num_warmup,
             num_samples=num_samples,
             max_tree_depth=max_tree_depth,
         )
-        dtype = state.position.dtype
+        u = centre + solve_triangular(chol.T, z.T, lower=False).T
+        draws = coords.to_flat(u, coords.draw_exact(k_exact, num_samples, dtype))
         info = NutsInfo(jnp.sum(diverging).astype(dtype), jnp.mean(accept).astype(dtype), jnp.mean(steps).astype(dtype))
-        return NutsState(hist, draws, draws[-1], step_size.astype(dtype), mass.astype(dtype)), info
+        new_centre = jnp.mean(u, axis=0) if dense_metric else centre
+        return NutsState(hist, draws, u[-1], step_size.astype(dtype), mass.astype(dtype), new_centre), info
 
     def belief(state: NutsState) -> SampleBelief:
         return SampleBelief(state.draws)

@@ -16,14 +16,25 @@ program's log joint is the NumPyro model on the fixed-capacity history
 - ``"normal"``: ``AutoNormal`` (mean field);
 - ``"lowrank"``: ``AutoLowRankMultivariateNormal`` (diagonal plus rank ``rank``).
 
+With the softmax contrasts (``contrast``, the default where the model allows
+them; :mod:`inference.coordinates`) the guide is fitted to the posterior of
+the contrasts :math:`\eta` alone, a NumPyro program with one site ``eta``
+whose log density is the arm program's, ``-U(embed(eta))``; the class means'
+exact Gaussian is added to the guide's when the belief is read, so the belief
+is still a Gaussian over the flat latent (rank-deficient nowhere: the class
+means have variance ``prior_var / F``).
+
 The belief is the guide's Gaussian. The guide is created inside the traced
 update, as NumPyro autoguides cache the values they are traced with.
 """
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpyro
+import numpyro.distributions as dist
 import optax
 from jax import Array
 from jax.flatten_util import ravel_pytree
@@ -33,8 +44,8 @@ from numpyro.optim import optax_to_numpyro
 
 from inference.backends.base import Backend, history_sizes
 from inference.belief import GaussianBelief
+from inference.coordinates import Coordinates, coordinates
 from inference.history import History, append, empty_history
-from inference.model_density import FlatModel
 
 GUIDES = ("multivariate", "normal", "lowrank")
 
@@ -52,6 +63,33 @@ class SviInfo(NamedTuple):
     elbo_loss: Array
 
 
+class GuideTarget(NamedTuple):
+    """What a guide is fitted to: a NumPyro program, its latent sites, and flat -> ``{site: value}``.
+
+    A :class:`~inference.model_density.FlatModel` is one (the arm program itself); :func:`contrast_target` another.
+    """
+
+    model: Callable
+    latent: tuple
+    unravel: Callable
+
+
+def contrast_target(coords: Coordinates) -> GuideTarget:
+    """The posterior of the contrasts as a NumPyro program: one site ``eta`` with log density ``-U(embed(eta))``.
+
+    ``eta`` has a flat (improper) base measure; the arm program's potential, prior included, is the factor.
+    """
+
+    def program(contexts, outcomes, *, mask, arms=None):
+        eta = numpyro.sample("eta", dist.ImproperUniform(dist.constraints.real_vector, (), (coords.dim,)))
+        history = History(contexts, outcomes, mask, jnp.sum(mask).astype(jnp.int32), arms)
+        with numpyro.handlers.block():  # the arm program's own sites stay out of the guide's handlers
+            potential = coords.potential(eta, history)
+        numpyro.factor("arm_program", -potential)
+
+    return GuideTarget(program, ("eta",), lambda flat: {"eta": flat})
+
+
 def _make_guide(kind: str, model, rank: int):
     if kind == "multivariate":
         return AutoMultivariateNormal(model)
@@ -60,7 +98,7 @@ def _make_guide(kind: str, model, rank: int):
     return AutoLowRankMultivariateNormal(model, rank=rank)
 
 
-def prior_params(key: Array, kind: str, flat: FlatModel, prior: GaussianBelief, rank: int) -> dict:
+def prior_params(key: Array, kind: str, flat: GuideTarget, prior: GaussianBelief, rank: int) -> dict:
     """Guide parameters that make the guide equal to the (diagonal) prior.
 
     The low-rank guide cannot start at a zero factor ``W`` (the ELBO's
@@ -79,7 +117,7 @@ def prior_params(key: Array, kind: str, flat: FlatModel, prior: GaussianBelief, 
     return {**{f"{k}_auto_loc": v for k, v in locs.items()}, **{f"{k}_auto_scale": v for k, v in scales.items()}}
 
 
-def guide_gaussian(kind: str, flat: FlatModel, params: dict) -> GaussianBelief:
+def guide_gaussian(kind: str, flat: GuideTarget, params: dict) -> GaussianBelief:
     """The guide's Gaussian over the flat latent."""
     if kind == "multivariate":
         tril = params["auto_scale_tril"]
@@ -93,7 +131,7 @@ def guide_gaussian(kind: str, flat: FlatModel, params: dict) -> GaussianBelief:
 
 
 def fit_guide(
-    flat: FlatModel,
+    flat: GuideTarget,
     kind: str,
     key: Array,
     history: History,
@@ -121,6 +159,7 @@ def svi(
     num_particles: int = 4,
     learning_rate: float = 0.02,
     rank: int = 4,
+    contrast: bool | None = None,
 ) -> Backend:
     """The SVI back-end over ``spec.flat`` with room for ``spec.capacity`` observations per arm.
 
@@ -136,32 +175,38 @@ def svi(
     learning_rate : float
     rank : int
         Rank of the low-rank guide.
+    contrast : bool, optional
+        Fit the guide to the softmax contrasts and add the class means' exact law
+        (:mod:`inference.coordinates`); the default takes them where the model allows.
 
     Raises
     ------
     ValueError
-        For an unknown guide, a count that is not positive, or a spec without a history.
+        For an unknown guide, a count that is not positive, a spec without a history, or
+        ``contrast=True`` on a model without the softmax layout and the paper's prior.
     """
     flat, capacity, n_features = history_sizes(spec, "vi")
     if guide not in GUIDES:
         raise ValueError(f"unknown guide {guide!r}; choose one of {', '.join(GUIDES)}")
     if min(num_steps, num_particles, rank) < 1 or not learning_rate > 0:
         raise ValueError("num_steps, num_particles, rank and learning_rate must be positive")
+    coords = coordinates(spec, contrast, "vi")
+    target = flat if coords.name == "raw" else contrast_target(coords)
 
     def init(key, prior: GaussianBelief) -> SviState:
         dtype = prior.mean.dtype
-        params = prior_params(key, guide, flat, prior, rank)
+        params = prior_params(key, guide, target, coords.gaussian_from_flat(prior), rank)
         return SviState(empty_history(capacity, n_features, dtype, pooled=flat.pooled), params)
 
     def update(key, state: SviState, context: Array, outcome: Array, arm: Array | None = None) -> tuple[SviState, SviInfo]:
         hist = append(state.history, context, outcome, arm)
         params, losses = fit_guide(
-            flat, guide, key, hist, state.params, num_steps=num_steps, num_particles=num_particles, learning_rate=learning_rate, rank=rank
+            target, guide, key, hist, state.params, num_steps=num_steps, num_particles=num_particles, learning_rate=learning_rate, rank=rank
         )
         params = jax.tree.map(lambda new, old: new.astype(old.dtype), params, state.params)
         return SviState(hist, params), SviInfo(jnp.mean(losses[-10:]).astype(state.history.contexts.dtype))
 
     def belief(state: SviState) -> GaussianBelief:
-        return guide_gaussian(guide, flat, state.params)
+        return coords.gaussian_to_flat(guide_gaussian(guide, target, state.params))
 
     return Backend(init, update, belief)

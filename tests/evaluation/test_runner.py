@@ -209,11 +209,7 @@ def test_every_backend_runs_in_the_runner_with_its_diagnostics(small, backend):
     assert diag, "no back-end diagnostics recorded"
     belief_policies = ds[diag].sel(policy=["aif", "ts"])
     for name in diag:
-        values = belief_policies[name].values
-        if name == "backend_accept_prob" and backend == "smc":  # NaN exactly where the update did not move
-            assert np.array_equal(np.isfinite(values), belief_policies["backend_resampled"].values == 1.0)
-        else:
-            assert np.all(np.isfinite(values)), name
+        assert np.all(np.isfinite(belief_policies[name].values)), name
     assert np.all(np.isnan(ds[diag[0]].sel(policy="ucb").values))  # ucb keeps no belief
     assert json.loads(ds.attrs["config"])["backend"] == backend
     assert f"method='{efe}'" in json.loads(ds.attrs["policy_params"])["aif"]

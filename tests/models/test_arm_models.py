@@ -148,8 +148,8 @@ def test_every_model_runs_with_every_batch_backend(name, backend):
         np.testing.assert_allclose(jnp.sum(efe.q, -1), 1.0, atol=1e-9)
     probs = jax.vmap(lambda b, x: sample_outcome_probs(jax.random.PRNGKey(2), b, x, 5))(beliefs, contexts)
     assert probs.shape == (n_arms, 5, ab.n_outcomes) and bool(jnp.all(jnp.isfinite(probs)))
-    # every diagnostic is finite, except SMC's acceptance of an update that did not move (NaN, with resampled = 0)
-    assert all(np.isfinite(float(v)) for k, v in info._asdict().items() if not (k == "accept_prob" and backend == "smc"))
+    # every diagnostic is finite
+    assert all(np.isfinite(float(v)) for v in info._asdict().values())
 
 
 @pytest.mark.parametrize("name", ["logistic_arm", "dirichlet_arm", "hierarchical_softmax"])
@@ -189,25 +189,32 @@ def test_models_run_through_the_runner_and_the_agent(name, tmp_path):
 #: nuts:          laplace 0.022, mc 0.027, unscented 0.024, probit 0.065, laplace-bridge 0.089 (max_tree_depth 6;
 #:                at the default 5: 0.022, 0.027, 0.022, 0.065, 0.106)
 #: vi:            laplace 0.007, mc 0.002, unscented 0.008, probit 0.027, laplace-bridge 0.146
-#: smc (256 particles; worst over init keys 100 and 7): laplace 0.009, mc 0.014, unscented 0.011, probit 0.045,
-#:                laplace-bridge 0.050
+#: smc (256 particles, moved at every update under the particles' covariance; worst over init keys 100, 7, 0, 1):
+#:                laplace 0.016, mc 0.019, unscented 0.022, probit 0.052, laplace-bridge 0.113 (the earlier
+#:                ESS-triggered smc: 0.009, 0.014, 0.011, 0.045, 0.050 over keys 100 and 7); budgets 1.25x
 ORACLE_BUDGET = {
     # laplace-bridge: 0.015 held for the one eps of the old fixed PRNGKey(0) at 512 draws; over init keys
     # 0, 1, 2, 100 it is 0.036-0.047 at 512 draws and 0.003-0.027 at 4096, so the test takes 4096 and 0.03.
     "laplace-batch": {"laplace": 0.065, "mc": 0.066, "unscented": 0.062, "probit": 0.066, "laplace-bridge": 0.03},
     "nuts": {"laplace": 0.06, "mc": 0.06, "unscented": 0.06, "probit": 0.12, "laplace-bridge": 0.15},  # 100 draws: MC noise
     "vi": {"laplace": 0.011, "mc": 0.01, "unscented": 0.012, "probit": 0.04, "laplace-bridge": 0.22},
-    "smc": {"laplace": 0.015, "mc": 0.021, "unscented": 0.017, "probit": 0.067, "laplace-bridge": 0.076},
+    "smc": {"laplace": 0.02, "mc": 0.024, "unscented": 0.028, "probit": 0.065, "laplace-bridge": 0.14},
 }
-#: Worst error of the posterior mean of p, measured 0.022 (laplace-batch), 0.033 (nuts), 0.014 (vi), 0.013 (smc).
+#: Worst error of the posterior mean of p, measured 0.022 (laplace-batch), 0.033 (nuts), 0.014 (vi), 0.016 (smc, over
+#: the four keys above; 0.013 with the earlier smc).
 MEAN_BUDGET = {"laplace-batch": 0.033, "nuts": 0.05, "vi": 0.021, "smc": 0.02}
+#: The budgets of smc are for 256 particles (its default is 128, whose Monte Carlo error of the mean of p alone is
+#: about 0.012 per component here).
+ORACLE_OPTIONS = {"smc": {"num_particles": 256}}
 
 
 @pytest.mark.parametrize("backend", BATCH)
 def test_dirichlet_oracle_posterior_and_efe(backend):
     """Posterior mean and EFE under every approximation against the closed form Dir(alpha + n)."""
     preference = jnp.array([0.1, 0.2, 0.7])
-    ab = arm_beliefs(backend, n_arms=1, n_features=1, n_labels=3, capacity=32, model=DIRICHLET_ARM, belief_draws=4096)
+    ab = arm_beliefs(
+        backend, n_arms=1, n_features=1, n_labels=3, capacity=32, model=DIRICHLET_ARM, belief_draws=4096, **ORACLE_OPTIONS.get(backend, {})
+    )
     update = jax.jit(ab.update)
     for counts in ([6, 2, 1], [2, 3, 15]):
         outcomes = np.repeat(np.arange(3), counts)
@@ -268,7 +275,7 @@ def test_hierarchical_model_pools_sites(pooling_case, backend):
     x0 = jnp.zeros(1)
     moved = {}
     for name in ("softmax_arm", "hierarchical_softmax") if backend == "laplace-batch" else ("hierarchical_softmax",):
-        ab = arm_beliefs(backend, n_arms=3, n_features=1, n_labels=2, capacity=30, model=name)
+        ab = arm_beliefs(backend, n_arms=3, n_features=1, n_labels=2, capacity=30, model=name, **ORACLE_OPTIONS.get(backend, {}))
         update = jax.jit(ab.update)
         state = prior = ab.init(jax.random.PRNGKey(100))
         for i in range(len(xs)):
