@@ -25,7 +25,10 @@ belief is compared with the reference posterior of the same history:
 - **covariance error** (relative Frobenius) only where both sides have at
   least 256 draws (fewer are noise in 126 dimensions) or the belief is Gaussian;
 - **seconds per update** at ``lanes`` runs at once, compiled, per segment of
-  the history (its buffer length), and the compilation.
+  the history (its buffer length), and the compilation;
+- the **floor** of a sample belief: the same measures for as many independent
+  draws of the reference itself (:func:`sampling_floor`), what an exact sampler
+  of that size would score.
 
 Every number is the mean over the lanes and the arms (the worst coordinate
 is the worst over arms of the lane-averaged error).
@@ -37,6 +40,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from models import with_precision
 
 #: Observations after which the beliefs are compared (the issue's n = 5, 20, 50, 150).
 ACCURACY_COUNTS = (5, 20, 50, 150)
@@ -68,9 +73,7 @@ def arm_histories(instance, arms=ACCURACY_ARMS, n_max: int = max(ACCURACY_COUNTS
     for arm in arms:
         pool = int(instance.n_pixels[arm])
         heldout = instance.contexts[arm, rng.choice(pool, size=min(n_heldout, pool), replace=False)]
-        out.append(
-            ArmHistory(int(arm), np.asarray(draws.contexts[0, :, arm]), np.asarray(draws.outcomes[0, :, arm]), np.asarray(heldout))
-        )
+        out.append(ArmHistory(int(arm), np.asarray(draws.contexts[0, :, arm]), np.asarray(draws.outcomes[0, :, arm]), np.asarray(heldout)))
     return out
 
 
@@ -85,18 +88,33 @@ class ReferencePosterior(NamedTuple):
 
 
 def reference_posterior(
-    contexts, outcomes, n_outcomes: int, *, chains: int = 4, draws: int = 2000, warmup: int = 1000, seed: int = 0, prior_mean=0.5, prior_var=5.0
+    contexts,
+    outcomes,
+    n_outcomes: int,
+    *,
+    chains: int = 4,
+    draws: int = 2000,
+    warmup: int = 1000,
+    seed: int = 0,
+    prior_mean=0.5,
+    prior_var=5.0,
 ) -> ReferencePosterior:
     """NumPyro NUTS on the softmax arm program (raw parameterisation), ``chains`` vectorised chains, checked by ArviZ."""
-    import numpyro.infer  # noqa: F401  (before ArviZ: tests/inference/test_backends.py says why)
-
     import arviz as az
+    import numpyro.infer  # noqa: F401  (before ArviZ: tests/inference/test_backends.py says why)
     from numpyro.infer import MCMC, NUTS
 
     from models.softmax_arm import softmax_arm
 
     t0 = time.perf_counter()
-    mcmc = MCMC(NUTS(softmax_arm, max_tree_depth=8), num_warmup=warmup, num_samples=draws, num_chains=chains, chain_method="vectorized", progress_bar=False)
+    mcmc = MCMC(
+        NUTS(softmax_arm, max_tree_depth=8),
+        num_warmup=warmup,
+        num_samples=draws,
+        num_chains=chains,
+        chain_method="vectorized",
+        progress_bar=False,
+    )
     mcmc.run(
         jax.random.PRNGKey(seed),
         jnp.asarray(contexts),
@@ -212,6 +230,33 @@ def run_backend_lanes(name: str, options: dict, histories, instance, *, lanes_pe
     return beliefs, timings, lanes
 
 
+def _aggregate(per_arm) -> dict:
+    """Lane- and arm-averaged measures; the worst coordinate is the worst over arms of the lane-averaged error."""
+    flat = [r for arm in per_arm for r in arm]
+    return {
+        "mean_error_avg": float(np.mean([r["mean_error_avg"] for r in flat])),
+        "mean_error_max": float(max(np.max(np.mean([r["mean_error"] for r in arm], axis=0)) for arm in per_arm)),
+        "predictive_tv": float(np.mean([r["predictive_tv"] for r in flat])),
+    }
+
+
+def sampling_floor(references, histories, n: int, n_draws: int, repeats: int, n_outcomes: int, seed: int = 0) -> dict:
+    """The measures of ``n_draws`` independent draws of the reference itself: what an exact sampler of that size scores.
+
+    ``repeats`` disjoint random subsets per arm (random, not contiguous: the chains' draws are autocorrelated),
+    compared with the whole reference and aggregated as the back-ends are.
+    """
+    rng = np.random.default_rng(seed)
+    per_arm = []
+    for h in histories:
+        ref = references[h.arm, n]
+        picks = rng.permutation(ref.draws.shape[0])
+        per_arm.append(
+            [compare(ref.draws[picks[i * n_draws : (i + 1) * n_draws]], False, ref, h.heldout, n_outcomes) for i in range(repeats)]
+        )
+    return _aggregate(per_arm)
+
+
 def bench_accuracy(
     backends,
     *,
@@ -280,11 +325,12 @@ def bench_accuracy(
                 ]
                 per_arm.append(results)
             flat = [r for arm in per_arm for r in arm]
+            floor = None if gaussian else sampling_floor(references, histories, n, draws.shape[1], compared_lanes, f)
             rows[str(n)] = {
-                "mean_error_avg": float(np.mean([r["mean_error_avg"] for r in flat])),
-                "mean_error_max": float(max(np.max(np.mean([r["mean_error"] for r in arm], axis=0)) for arm in per_arm)),
+                **_aggregate(per_arm),
+                "floor_mean_error_max": None if floor is None else floor["mean_error_max"],
+                "floor_predictive_tv": None if floor is None else floor["predictive_tv"],
                 "sd_ratio": float(np.mean([r["sd_ratio"] for r in flat])),
-                "predictive_tv": float(np.mean([r["predictive_tv"] for r in flat])),
                 "cov_error": float(np.mean([r["cov_error"] for r in flat])),
                 "draws": int(draws.shape[1]) if not gaussian else None,
             }
@@ -294,6 +340,24 @@ def bench_accuracy(
     return out
 
 
+@with_precision
+def run_accuracy_bench(backends=None, *, quick: bool = False, progress: bool = False, precision: str = "float64") -> dict:
+    """``aif-cmab bench --accuracy``: :func:`bench_accuracy` for ``backends`` (all registered by default) with the machine.
+
+    ``quick`` shrinks it to a smoke test (arms 0 and 3, n = 5 and 20, 8 lanes, 2 x 500 reference draws); its numbers
+    are not the benchmark's.
+    """
+    from evaluation.bench import machine_info
+    from inference.backends import available_backends
+
+    backends = tuple(backends or available_backends())
+    sizes = dict(arms=(0, 3), counts=(5, 20), lanes_per_arm=4, compared_lanes=2, reference_chains=2, reference_draws=500) if quick else {}
+    result = bench_accuracy(backends, progress=progress, **sizes)
+    result["machine"] = machine_info()
+    result["quick"] = bool(quick)
+    return result
+
+
 def accuracy_verdicts(result: dict) -> dict:
     """``{backend: note}``: the accurate back-end's targets at every count, and vi against laplace-batch on every measure."""
     notes = {}
@@ -301,7 +365,9 @@ def accuracy_verdicts(result: dict) -> dict:
     if ACCURATE_BACKEND in backends:
         rows = backends[ACCURATE_BACKEND]["counts"].values()
         worst = {k: max(r[k] for r in rows) for k in ACCURATE_TARGETS}
-        notes[ACCURATE_BACKEND] = ", ".join(f"{k} <= {v:g}: {'met' if worst[k] <= v else 'missed'} (worst {worst[k]:.3f})" for k, v in ACCURATE_TARGETS.items())
+        notes[ACCURATE_BACKEND] = ", ".join(
+            f"{k} <= {v:g}: {'met' if worst[k] <= v else 'missed'} (worst {worst[k]:.3f})" for k, v in ACCURATE_TARGETS.items()
+        )
     if "vi" in backends and "laplace-batch" in backends:
         worse = []
         for n, row in backends["vi"]["counts"].items():
@@ -317,17 +383,22 @@ def accuracy_verdicts(result: dict) -> dict:
 
 def format_accuracy(result: dict) -> str:
     """The accuracy table as text, one row per back-end and count, the verdicts below."""
+    from evaluation.bench import machine_line
+
     ref = result["reference"]
-    lines = [
+    lines = [machine_line(result["machine"])] if "machine" in result else []
+    lines += [
         f"accuracy against long NUTS ({ref['chains']} x {ref['draws']} draws; max r-hat {ref['max_rhat']:.4f}, "
         f"min bulk ESS {ref['min_ess_bulk']:.0f}, {ref['divergences']} divergences), arms {result['arms']}, {result['lanes']} lanes",
-        f"{'back-end':<14} {'n':>4} {'mean err avg':>12} {'max':>6} {'sd ratio':>8} {'pred TV':>8} {'cov err':>8} {'s/update':>9} {'compile':>8}",
+        f"{'back-end':<14} {'n':>4} {'mean err avg':>12} {'max':>6} {'sd ratio':>8} {'pred TV':>8} {'cov err':>8} {'s/update':>9} "
+        f"{'compile':>8}  floor of as many iid draws (max, TV)",
     ]
     for name, b in result["backends"].items():
         for timing, (n, row) in zip(b["timings"], b["counts"].items(), strict=True):
             lines.append(
                 f"{name:<14} {n:>4} {row['mean_error_avg']:>12.3f} {row['mean_error_max']:>6.3f} {row['sd_ratio']:>8.3f} "
-                f"{row['predictive_tv']:>8.4f} {row['cov_error']:>8.3f} {timing['update_s']:>9.3f} {timing['compile_s']:>7.1f}s"
+                f"{row['predictive_tv']:>8.4f} {row['cov_error']:>8.3f} {timing['update_s']:>9.3f} {timing['compile_s']:>7.1f}s  "
+                + ("" if row["floor_predictive_tv"] is None else f"{row['floor_mean_error_max']:.3f}, {row['floor_predictive_tv']:.4f}")
             )
     for name, note in accuracy_verdicts(result).items():
         lines.append(f"{name}: {note}")

@@ -247,6 +247,24 @@ def bench_update_growth(backend: str = "laplace-batch", lengths=(16, 32, 64, 128
     return {"backend": backend, "runs": n_runs, "update_s": out}
 
 
+def machine_info() -> dict:
+    """The device (and its kind), the CPU cores and the versions: the first line of every bench table."""
+    devices = jax.devices()
+    return {
+        "python": platform.python_version(),
+        "jax": jax.__version__,
+        "devices": [str(d) for d in devices],
+        "device_kind": devices[0].device_kind,
+        "cpus": os.cpu_count(),
+    }
+
+
+def machine_line(machine: dict) -> str:
+    """``machine_info()`` as the table's first line."""
+    kind = f" ({machine['device_kind']})" if machine.get("device_kind") else ""
+    return f"device: {', '.join(machine['devices'])}{kind}; {machine['cpus']} CPU cores; JAX {machine['jax']}, Python {machine['python']}"
+
+
 @with_precision
 def run_bench(
     *, quick: bool = False, naive: bool = True, naive_path=None, progress: bool = False, backends=(), precision: str = "float64"
@@ -257,16 +275,7 @@ def run_bench(
 
     (e) times :mod:`evaluation.reference` (or the module at ``naive_path``) unless ``naive`` is false.
     """
-    devices = jax.devices()
-    result = {
-        "machine": {
-            "python": platform.python_version(),
-            "jax": jax.__version__,
-            "devices": [str(d) for d in devices],
-            "device_kind": devices[0].device_kind,
-            "cpus": os.cpu_count(),
-        }
-    }
+    result = {"machine": machine_info()}
     result["decision"] = bench_decision(20 if quick else 100)
     result["float32"] = bench_float32(20 if quick else 100)
     sizes = (4, 10) if quick else (100, 150)
@@ -357,8 +366,6 @@ def format_table(result: dict) -> str:
     lines = [f"{'benchmark':<{width}}  {'measured':>16}  target", "-" * (width + 34)]
     machine = result.get("machine")
     if machine:  # the device first: a number means little without it
-        kind = f" ({machine['device_kind']})" if machine.get("device_kind") else ""
-        devices = ", ".join(machine["devices"])
-        lines.insert(0, f"device: {devices}{kind}; {machine['cpus']} CPU cores; JAX {machine['jax']}, Python {machine['python']}")
+        lines.insert(0, machine_line(machine))
     lines += [f"{a:<{width}}  {b:>16}  {c}" for a, b, c in rows]
     return "\n".join(lines)

@@ -17,7 +17,15 @@ def add_parser(sub) -> None:
         "--naive", default=None, help="a module file with the naive reference's functions (default: the packaged evaluation/reference.py)"
     )
     bench.add_argument("--no-naive", action="store_true", help="skip (e), the naive reference (about a minute)")
-    bench.add_argument("--out", default="results/bench.json", help="JSON to write (default: results/bench.json)")
+    bench.add_argument("--out", default=None, help="JSON to write (default: results/bench.json; results/accuracy.json with --accuracy)")
+    bench.add_argument(
+        "--accuracy",
+        action="store_true",
+        help="instead, the accuracy benchmark: every back-end (or those of --backends) on arms of the default instance after "
+        "n = 5, 20, 50, 150 observations against a long NUTS reference (4 x 2000 draws, r-hat by ArviZ): posterior-mean "
+        "error in reference sd (average and worst coordinate), sd ratio, predictive total variation at held-out contexts, "
+        "seconds per update at 100 runs, beside the targets (about 30-60 minutes on 2 cores; --quick: a smoke test)",
+    )
     bench.add_argument(
         "--backends",
         default="",
@@ -36,7 +44,16 @@ def handle(args) -> int:
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     for name in backends:
         check_backend(name)
-    out = check_output_path(args.out, what="--out")
+    out = check_output_path(args.out or ("results/accuracy.json" if args.accuracy else "results/bench.json"), what="--out")
+    if args.accuracy:
+        from evaluation.accuracy import format_accuracy, run_accuracy_bench
+
+        result = run_accuracy_bench(backends or None, quick=args.quick, progress=True)
+        result["bench_seconds"] = time.perf_counter() - t0
+        write_json(out, result)
+        print(format_accuracy(result))
+        print(f"wrote {out} ({result['bench_seconds']:.0f} s)")
+        return 0
     from evaluation.bench import format_table, run_bench
 
     result = run_bench(quick=args.quick, naive=not args.no_naive, naive_path=args.naive, backends=backends)

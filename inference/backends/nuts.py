@@ -151,7 +151,9 @@ def nuts(
     """
     flat, capacity, n_features = history_sizes(spec, "nuts")
     if min(num_warmup, num_samples, max_tree_depth) < 1:
-        raise ValueError(f"nuts: num_warmup, num_samples and max_tree_depth must be positive, got {num_warmup}, {num_samples}, {max_tree_depth}")
+        raise ValueError(
+            f"nuts: num_warmup, num_samples and max_tree_depth must be positive, got {num_warmup}, {num_samples}, {max_tree_depth}"
+        )
     coords = coordinates(spec, contrast, "nuts")
     potential = whitened_potential(coords)
 

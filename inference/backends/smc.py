@@ -71,7 +71,6 @@ from inference.belief import GaussianBelief, SampleBelief
 from inference.coordinates import coordinates
 from inference.history import History, append, empty_history
 
-
 #: The moves' metrics (:func:`smc`'s ``metric``).
 METRICS = ("hessian", "particles")
 
@@ -158,7 +157,9 @@ def smc(
     """
     flat, capacity, n_features = history_sizes(spec, "smc")
     if min(num_particles, num_moves, num_leapfrog) < 1:
-        raise ValueError(f"smc: num_particles, num_moves and num_leapfrog must be positive, got {num_particles}, {num_moves}, {num_leapfrog}")
+        raise ValueError(
+            f"smc: num_particles, num_moves and num_leapfrog must be positive, got {num_particles}, {num_moves}, {num_leapfrog}"
+        )
     if not 0.0 < ess_threshold <= 1.0 or not 0.0 < target_accept_prob < 1.0 or not initial_step_size > 0.0 or not 0.0 <= step_jitter < 1.0:
         raise ValueError(
             "smc: need 0 < ess_threshold <= 1, 0 < target_accept_prob < 1, initial_step_size > 0 and 0 <= step_jitter < 1, "

@@ -53,7 +53,7 @@ def reference(data):
     mcmc.run(jax.random.PRNGKey(0), xs, os_, n_outcomes=F, extra_fields=("diverging",))
     tree = az.from_numpyro(mcmc)
     draws = np.asarray(mcmc.get_samples()["theta"]).reshape(-1, (C + 1) * F)
-    return draws.mean(0), np.cov(draws.T), tree
+    return draws.mean(0), np.cov(draws.T), tree, draws
 
 
 def _errors(mean, cov, ref_mean, ref_cov):
@@ -79,7 +79,7 @@ def _run_backend(name, data, **options):
 
 def test_reference_nuts_has_converged(reference):
     """ArviZ: r_hat < 1.01 and bulk ESS > 1000 for every coordinate; no divergence."""
-    _, _, tree = reference
+    _, _, tree, _ = reference
     rhat = az.rhat(tree)["theta"].values
     ess = az.ess(tree, method="bulk")["theta"].values
     assert np.max(rhat) < 1.01, np.max(rhat)
@@ -134,27 +134,43 @@ def test_softmax_hessian_is_the_program_hessian():
     np.testing.assert_allclose(fast[1] @ fast[1].T, auto[1] @ auto[1].T, atol=1e-8)
 
 
-#: back-end -> budgets (mean error in ref sd, relative covariance error, KL) against the long NUTS run.
-#: Measured: laplace 0.38, 0.054, 1.43; laplace-batch 0.23, 0.048, 0.45; nuts (400 draws per update)
-#: 0.155, 0.174, 0.140 (max_tree_depth 6; 0.135, 0.149, 0.084 at the default 5); vi (multivariate guide,
-#: 100 warm-started steps per update) 0.060, 0.109, 0.206.
-#: Budgets are about 1.3 times those (1.5 for the stochastic nuts and vi). smc (256 particles, defaults):
-#: 0.086, 0.241, 0.317 with these keys, and up to 0.25, 0.334, 0.446 over two other key sets; its budget is
-#: 1.2 times the worst of the three.
+#: (back-end, options) -> budgets (mean error in ref sd, relative covariance error, KL, predictive total variation
+#: at 50 held-out contexts) against the long NUTS run. Measured with these keys and two other key sets (update keys
+#: shifted by 1000 and 2000), worst of the three:
+#:   laplace 0.386, 0.045, 1.43, 0.099 and laplace-batch 0.236, 0.039, 0.45, 0.049 (deterministic);
+#:   smc (128 particles, contrasts) 0.140, 0.238, 0.273, 0.015; smc raw 0.211, 0.372, 0.563, 0.022;
+#:   nuts (400 draws, contrasts, Hessian metric) 0.131, 0.157, 0.188, 0.0085; nuts raw with NumPyro's diagonal
+#:   adaptation alone 0.136, 0.216, 0.119, 0.0075;
+#:   vi (contrasts) 0.060, 0.043, 0.179, 0.018; vi raw 0.101, 0.140, 0.508, 0.026.
+#: Budgets are about 1.3 times those (1.5 for the stochastic nuts and vi). The predictive of a Gaussian belief is
+#: read from 4000 of its draws.
+RAW = {"contrast": False}
 BUDGETS = {
-    "laplace": (0.5, 0.08, 1.8),
-    "laplace-batch": (0.3, 0.07, 0.6),
-    "nuts": (0.25, 0.26, 0.21),
-    "vi": (0.1, 0.16, 0.31),
-    "smc": (0.3, 0.4, 0.54),
+    ("laplace", ""): ({}, (0.5, 0.08, 1.8, 0.13)),
+    ("laplace-batch", ""): ({}, (0.3, 0.07, 0.6, 0.065)),
+    ("nuts", ""): ({"num_samples": 400}, (0.2, 0.24, 0.28, 0.013)),
+    ("nuts", "raw"): ({"num_samples": 400, "dense_metric": False, **RAW}, (0.2, 0.32, 0.18, 0.012)),
+    ("vi", ""): ({}, (0.09, 0.065, 0.27, 0.027)),
+    ("vi", "raw"): ({**RAW}, (0.15, 0.21, 0.76, 0.039)),
+    ("smc", ""): ({}, (0.18, 0.31, 0.36, 0.02)),
+    ("smc", "raw"): ({**RAW}, (0.27, 0.48, 0.73, 0.03)),
 }
 
 
-@pytest.mark.parametrize("name", sorted(BUDGETS))
-def test_backend_posterior_against_long_nuts(name, data, reference, record_property):
-    """Each back-end after the 25 updates of the experiment loop, against the reference posterior."""
-    ref_mean, ref_cov, _ = reference
-    options = {"num_samples": 400} if name == "nuts" else {}
+def _heldout_predictive(draws):
+    from evaluation.accuracy import predictive
+
+    heldout = np.random.default_rng(11).normal(size=(50, C))
+    return predictive(np.asarray(draws), heldout, F)
+
+
+@pytest.mark.parametrize("name, variant", sorted(BUDGETS))
+def test_backend_posterior_against_long_nuts(name, variant, data, reference, record_property):
+    """Each back-end after the 25 updates of the experiment loop, against the reference posterior (raw NUTS)."""
+    from evaluation.accuracy import belief_draws
+
+    ref_mean, ref_cov, _, ref_draws = reference
+    options, budgets = BUDGETS[name, variant]
     backend, state, _ = _run_backend(name, data, **options)
     belief = backend.belief(state)
     if isinstance(belief, SampleBelief):
@@ -162,17 +178,18 @@ def test_backend_posterior_against_long_nuts(name, data, reference, record_prope
         mean, cov = draws.mean(0), np.cov(draws.T)
     else:
         mean, cov = belief.mean, belief.cov
-    errors = _errors(mean, cov, ref_mean, ref_cov)
-    for key, value in zip(("mean_error_sd", "cov_error", "kl"), errors):
+        draws = belief_draws(belief, jax.random.PRNGKey(5))[0]
+    tv = 0.5 * np.abs(_heldout_predictive(draws) - _heldout_predictive(ref_draws)).sum(-1).mean()
+    errors = (*_errors(mean, cov, ref_mean, ref_cov), tv)
+    for key, value in zip(("mean_error_sd", "cov_error", "kl", "predictive_tv"), errors, strict=True):
         record_property(key, float(value))
-    print(name, errors)
-    for value, budget, what in zip(errors, BUDGETS[name], ("mean error", "cov error", "KL")):
-        assert value <= budget, f"{name}: {what} {value:.3f} > {budget}"
+    for value, budget, what in zip(errors, budgets, ("mean error", "cov error", "KL", "predictive TV"), strict=True):
+        assert value <= budget, f"{name} {variant}: {what} {value:.4f} > {budget}"
 
 
 def test_batch_laplace_is_closer_to_nuts_than_the_chained_online_laplace(data, reference):
     """Re-solving from the prior beats chaining one-observation Laplace steps (KL to the reference)."""
-    ref_mean, ref_cov, _ = reference
+    ref_mean, ref_cov, _, _ = reference
     kls = {}
     for name in ("laplace", "laplace-batch"):
         backend, state, _ = _run_backend(name, data)
@@ -185,7 +202,7 @@ def test_batch_laplace_is_closer_to_nuts_than_the_chained_online_laplace(data, r
 @pytest.mark.parametrize("guide", ["normal", "lowrank"])
 def test_other_guides_fit_and_the_mean_field_one_is_narrower(guide, data, reference):
     """AutoNormal and AutoLowRankMultivariateNormal run from the prior; the mean-field variances come out smaller."""
-    ref_mean, ref_cov, _ = reference
+    ref_mean, ref_cov, _, _ = reference
     backend, state, _ = _run_backend("vi", data, guide=guide)
     belief = backend.belief(state)
     mean_err, _, _ = _errors(belief.mean, belief.cov, ref_mean, ref_cov)
@@ -193,7 +210,14 @@ def test_other_guides_fit_and_the_mean_field_one_is_narrower(guide, data, refere
     if guide == "normal":
         assert np.median(np.diag(belief.cov) / np.diag(ref_cov)) < 1.0
     else:  # the low-rank factor grew from its 1 % start: the guide learned correlations
-        start = prior_params(jax.random.PRNGKey(N), "lowrank", flat_model("softmax_arm", C, F), prior_belief(C, F), rank=4)
+        from inference.backends import backend_spec
+        from inference.backends.svi import contrast_target
+        from inference.coordinates import coordinates
+
+        coords = coordinates(backend_spec("vi", **SIZES), None, "vi")  # the guide is over the contrasts
+        start = prior_params(
+            jax.random.PRNGKey(N), "lowrank", contrast_target(coords), coords.gaussian_from_flat(prior_belief(C, F)), rank=4
+        )
         assert np.linalg.norm(state.params["auto_cov_factor"]) > 5 * np.linalg.norm(start["auto_cov_factor"])
 
 
