@@ -336,7 +336,7 @@ def bench_accuracy(
             }
         out["backends"][name] = {"options": options, "counts": rows, "timings": timings, "lanes": lanes}
         if progress:
-            print(f"accuracy: {name} done", flush=True)
+            print("\n".join(_rows(name, out["backends"][name])), flush=True)
     return out
 
 
@@ -381,6 +381,18 @@ def accuracy_verdicts(result: dict) -> dict:
     return notes
 
 
+def _rows(name: str, b: dict) -> list:
+    """One line per count of back-end ``name``'s entry ``b``."""
+    lines = []
+    for timing, (n, row) in zip(b["timings"], b["counts"].items(), strict=True):
+        lines.append(
+            f"{name:<14} {n:>4} {row['mean_error_avg']:>12.3f} {row['mean_error_max']:>6.3f} {row['sd_ratio']:>8.3f} "
+            f"{row['predictive_tv']:>8.4f} {row['cov_error']:>8.3f} {timing['update_s']:>9.3f} {timing['compile_s']:>7.1f}s  "
+            + ("" if row["floor_predictive_tv"] is None else f"{row['floor_mean_error_max']:.3f}, {row['floor_predictive_tv']:.4f}")
+        )
+    return lines
+
+
 def format_accuracy(result: dict) -> str:
     """The accuracy table as text, one row per back-end and count, the verdicts below."""
     from evaluation.bench import machine_line
@@ -394,12 +406,7 @@ def format_accuracy(result: dict) -> str:
         f"{'compile':>8}  floor of as many iid draws (max, TV)",
     ]
     for name, b in result["backends"].items():
-        for timing, (n, row) in zip(b["timings"], b["counts"].items(), strict=True):
-            lines.append(
-                f"{name:<14} {n:>4} {row['mean_error_avg']:>12.3f} {row['mean_error_max']:>6.3f} {row['sd_ratio']:>8.3f} "
-                f"{row['predictive_tv']:>8.4f} {row['cov_error']:>8.3f} {timing['update_s']:>9.3f} {timing['compile_s']:>7.1f}s  "
-                + ("" if row["floor_predictive_tv"] is None else f"{row['floor_mean_error_max']:.3f}, {row['floor_predictive_tv']:.4f}")
-            )
+        lines += _rows(name, b)
     for name, note in accuracy_verdicts(result).items():
         lines.append(f"{name}: {note}")
     return "\n".join(lines)

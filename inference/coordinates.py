@@ -26,7 +26,7 @@ with :math:`U` the NumPyro program's potential (the prior term
 :math:`\tfrac{1}{2v} |\Theta - m|^2 = \tfrac{1}{2v} |\eta|^2` there). A sampler
 moves in the :math:`(C + 1)(F - 1)` coordinates :math:`\eta` (117 of the
 default instance's 126) and the class means are drawn exactly, so it spends
-nothing on the direction the data never inform (docs/design.md, section 10).
+nothing on the direction the data never inform (docs/design.md, section 7).
 
 :func:`coordinates` gives a back-end either this or the identity over the
 flat latent (:func:`raw_coordinates`), behind one :class:`Coordinates`
@@ -62,6 +62,8 @@ class Coordinates(NamedTuple):
     gaussian_to_flat : a :class:`GaussianBelief` over ``u`` -> the Gaussian over ``theta`` (the class means' law added).
     gaussian_from_flat : a Gaussian over ``theta`` -> the Gaussian of ``u`` (a linear map of it).
     hessian : ``history -> (u -> Hessian of the potential in u)``, structured where the model allows, else ``jax.hessian``.
+    log_concave : whether ``-potential`` is concave (the model's flag; a linear map keeps it), so that
+        :func:`~inference.backends.batch_laplace.newton_map` takes the coordinates as it takes a flat model.
     """
 
     name: str
@@ -74,6 +76,7 @@ class Coordinates(NamedTuple):
     gaussian_to_flat: Callable
     gaussian_from_flat: Callable
     hessian: Callable
+    log_concave: bool = False
 
 
 def supports_contrast(model) -> bool:
@@ -87,8 +90,11 @@ def resolve_contrast(contrast: bool | None, model, backend: str) -> bool:
     Raises
     ------
     ValueError
-        If ``contrast=True`` is asked of a model without the softmax layout and the paper's Gaussian prior.
+        If ``contrast`` is not a bool or None, or ``contrast=True`` is asked of a model without the softmax
+        layout and the paper's Gaussian prior.
     """
+    if contrast is not None and not isinstance(contrast, bool | np.bool_):
+        raise ValueError(f"back-end {backend!r}: contrast must be true, false or None (where the model allows), got {contrast!r}")
     if contrast is None:
         return supports_contrast(model)
     if contrast and not supports_contrast(model):
@@ -126,6 +132,7 @@ def raw_coordinates(flat, model) -> Coordinates:
         lambda belief: belief,
         lambda belief: belief,
         _program_hessian(flat, model),
+        flat.log_concave,
     )
 
 
@@ -187,7 +194,9 @@ def contrast_coordinates(flat, model, n_features: int, prior_mean: float, prior_
 
         return in_contrasts
 
-    return Coordinates("contrast", dim, n_rows, potential, to_flat, from_flat, draw_exact, gaussian_to_flat, gaussian_from_flat, hessian)
+    return Coordinates(
+        "contrast", dim, n_rows, potential, to_flat, from_flat, draw_exact, gaussian_to_flat, gaussian_from_flat, hessian, flat.log_concave
+    )
 
 
 def coordinates(spec, contrast: bool | None, backend: str) -> Coordinates:

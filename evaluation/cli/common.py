@@ -2,7 +2,9 @@
 
 
 def parse_options(pairs, flag: str = "--backend-option") -> dict:
-    """``["num_samples=200", "guide=normal"]`` -> ``{"num_samples": 200, "guide": "normal"}`` (numbers parsed).
+    """``["num_samples=200", "guide=normal", "contrast=false"]`` -> ``{"num_samples": 200, "guide": "normal", "contrast": False}``.
+
+    Numbers are parsed, ``true``/``false`` (any case) become booleans and ``none`` becomes ``None``.
 
     Raises
     ------
@@ -14,6 +16,10 @@ def parse_options(pairs, flag: str = "--backend-option") -> dict:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
             raise ValueError(f"{flag} must be KEY=VALUE, got {item!r}")
+        words = {"true": True, "false": False, "none": None}
+        if value.strip().lower() in words:
+            out[key.strip()] = words[value.strip().lower()]
+            continue
         for cast in (int, float):
             try:
                 value = cast(value)

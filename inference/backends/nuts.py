@@ -154,6 +154,8 @@ def nuts(
         raise ValueError(
             f"nuts: num_warmup, num_samples and max_tree_depth must be positive, got {num_warmup}, {num_samples}, {max_tree_depth}"
         )
+    if not isinstance(dense_metric, bool):
+        raise ValueError(f"nuts: dense_metric must be true or false, got {dense_metric!r}")
     coords = coordinates(spec, contrast, "nuts")
     potential = whitened_potential(coords)
 

@@ -24,6 +24,15 @@ exact Gaussian is added to the guide's when the belief is read, so the belief
 is still a Gaussian over the flat latent (rank-deficient nowhere: the class
 means have variance ``prior_var / F``).
 
+Start (``start``): ``"previous"`` fits from the previous update's guide;
+``"laplace"`` first takes the Laplace approximation of the same posterior in
+the same coordinates (damped Newton from the previous guide's mean with the
+structured Hessian, :func:`inference.backends.batch_laplace.newton_map`) and
+starts the guide there: mean at the MAP, scale from the Cholesky factor of the
+inverse Hessian (the diagonal for the mean-field guide; for the low-rank guide
+the previous factor, with the diagonal making up the Laplace variances). The
+ELBO's gradient steps then move it from the batch Laplace's answer.
+
 The belief is the guide's Gaussian. The guide is created inside the traced
 update, as NumPyro autoguides cache the values they are traced with.
 """
@@ -38,16 +47,20 @@ import numpyro.distributions as dist
 import optax
 from jax import Array
 from jax.flatten_util import ravel_pytree
+from jax.scipy.linalg import solve_triangular
 from numpyro.infer import SVI, Trace_ELBO
 from numpyro.infer.autoguide import AutoLowRankMultivariateNormal, AutoMultivariateNormal, AutoNormal
 from numpyro.optim import optax_to_numpyro
 
 from inference.backends.base import Backend, history_sizes
+from inference.backends.batch_laplace import newton_map
 from inference.belief import GaussianBelief
 from inference.coordinates import Coordinates, coordinates
 from inference.history import History, append, empty_history
 
 GUIDES = ("multivariate", "normal", "lowrank")
+#: Where each update's fit starts (:func:`svi`'s ``start``).
+STARTS = ("laplace", "previous")
 
 
 class SviState(NamedTuple):
@@ -117,6 +130,19 @@ def prior_params(key: Array, kind: str, flat: GuideTarget, prior: GaussianBelief
     return {**{f"{k}_auto_loc": v for k, v in locs.items()}, **{f"{k}_auto_scale": v for k, v in scales.items()}}
 
 
+def laplace_params(kind: str, flat: GuideTarget, laplace: GaussianBelief, previous: dict) -> dict:
+    """Guide parameters at a Laplace approximation ``laplace`` (mean at the MAP; see the module docstring)."""
+    if kind == "multivariate":
+        return {"auto_loc": laplace.mean, "auto_scale_tril": jnp.linalg.cholesky(laplace.cov)}
+    variance = jnp.diag(laplace.cov)
+    if kind == "lowrank":
+        factor = previous["auto_cov_factor"]
+        rest = jnp.maximum(variance - jnp.sum(factor**2, axis=1), 0.01 * variance)
+        return {"auto_loc": laplace.mean, "auto_cov_factor": factor, "auto_scale": jnp.sqrt(rest)}
+    locs, scales = flat.unravel(laplace.mean), flat.unravel(jnp.sqrt(variance))
+    return {**{f"{k}_auto_loc": v for k, v in locs.items()}, **{f"{k}_auto_scale": v for k, v in scales.items()}}
+
+
 def guide_gaussian(kind: str, flat: GuideTarget, params: dict) -> GaussianBelief:
     """The guide's Gaussian over the flat latent."""
     if kind == "multivariate":
@@ -160,6 +186,7 @@ def svi(
     learning_rate: float = 0.02,
     rank: int = 4,
     contrast: bool | None = None,
+    start: str = "laplace",
 ) -> Backend:
     """The SVI back-end over ``spec.flat`` with room for ``spec.capacity`` observations per arm.
 
@@ -178,11 +205,13 @@ def svi(
     contrast : bool, optional
         Fit the guide to the softmax contrasts and add the class means' exact law
         (:mod:`inference.coordinates`); the default takes them where the model allows.
+    start : {"laplace", "previous"}
+        Where each update's fit starts: the Laplace approximation of the same posterior, or the previous guide.
 
     Raises
     ------
     ValueError
-        For an unknown guide, a count that is not positive, a spec without a history, or
+        For an unknown guide or start, a count that is not positive, a spec without a history, or
         ``contrast=True`` on a model without the softmax layout and the paper's prior.
     """
     flat, capacity, n_features = history_sizes(spec, "vi")
@@ -190,8 +219,19 @@ def svi(
         raise ValueError(f"unknown guide {guide!r}; choose one of {', '.join(GUIDES)}")
     if min(num_steps, num_particles, rank) < 1 or not learning_rate > 0:
         raise ValueError("num_steps, num_particles, rank and learning_rate must be positive")
+    if start not in STARTS:
+        raise ValueError(f"vi: unknown start {start!r}; choose one of {', '.join(STARTS)}")
     coords = coordinates(spec, contrast, "vi")
     target = flat if coords.name == "raw" else contrast_target(coords)
+
+    def laplace_start(params: dict, hist: History) -> dict:
+        current = guide_gaussian(guide, target, params)
+        dtype = current.mean.dtype
+        tolerance = 1e-9 if jnp.finfo(dtype).bits >= 64 else 1e-4
+        mode, chol, _, _ = newton_map(coords, hist, current.mean, tol=tolerance, max_iter=50, hessian=coords.hessian(hist))
+        chol_inv = solve_triangular(chol, jnp.eye(mode.shape[0], dtype=dtype), lower=True)
+        cov = chol_inv.T @ chol_inv
+        return laplace_params(guide, target, GaussianBelief(mode, 0.5 * (cov + cov.T)), params)
 
     def init(key, prior: GaussianBelief) -> SviState:
         dtype = prior.mean.dtype
@@ -200,8 +240,9 @@ def svi(
 
     def update(key, state: SviState, context: Array, outcome: Array, arm: Array | None = None) -> tuple[SviState, SviInfo]:
         hist = append(state.history, context, outcome, arm)
+        params = laplace_start(state.params, hist) if start == "laplace" else state.params
         params, losses = fit_guide(
-            target, guide, key, hist, state.params, num_steps=num_steps, num_particles=num_particles, learning_rate=learning_rate, rank=rank
+            target, guide, key, hist, params, num_steps=num_steps, num_particles=num_particles, learning_rate=learning_rate, rank=rank
         )
         params = jax.tree.map(lambda new, old: new.astype(old.dtype), params, state.params)
         return SviState(hist, params), SviInfo(jnp.mean(losses[-10:]).astype(state.history.contexts.dtype))

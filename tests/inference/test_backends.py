@@ -258,6 +258,14 @@ def test_bad_backend_input_is_a_clear_error():
         get_backend("vi", **SIZES, step_size=0.1)
     with pytest.raises(ValueError, match="unknown guide"):
         get_backend("vi", **SIZES, guide="flow")
+    with pytest.raises(ValueError, match="vi: unknown start 'prior'; choose one of laplace, previous"):
+        get_backend("vi", **SIZES, start="prior")
+    with pytest.raises(ValueError, match="smc: unknown metric 'diagonal'; choose one of hessian, particles"):
+        get_backend("smc", **SIZES, metric="diagonal")
+    with pytest.raises(ValueError, match="back-end 'nuts': contrast must be true, false or None"):
+        get_backend("nuts", **SIZES, contrast="false")
+    with pytest.raises(ValueError, match="nuts: dense_metric must be true or false, got 'yes'"):
+        get_backend("nuts", **SIZES, dense_metric="yes")
     with pytest.raises(ValueError, match="bad option\\(s\\) num_samples for back-end 'laplace'; it takes none"):
         get_backend("laplace", num_samples=3)
     with pytest.raises(ValueError, match="model 'dirichlet_arm' has no online update"):
