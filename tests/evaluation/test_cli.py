@@ -166,8 +166,10 @@ def test_scene_to_instance_to_run(tmp_path, capsys):
 def test_backend_options_parse_numbers_booleans_and_none():
     from evaluation.cli.common import parse_options
 
-    parsed = parse_options(["num_particles=256", "target_accept_prob=0.8", "contrast=False", "dense_metric=true", "metric=none", "guide=normal"])
-    assert parsed == {"num_particles": 256, "target_accept_prob": 0.8, "contrast": False, "dense_metric": True, "metric": None, "guide": "normal"}
+    pairs = ["num_particles=256", "target_accept_prob=0.8", "contrast=False", "dense_metric=true", "metric=none", "guide=normal"]
+    parsed = parse_options(pairs)
+    expected = {"num_particles": 256, "target_accept_prob": 0.8, "contrast": False, "dense_metric": True, "metric": None}
+    assert parsed == {**expected, "guide": "normal"}
     assert isinstance(parsed["num_particles"], int) and parsed["contrast"] is False
     with pytest.raises(ValueError, match="--backend-option must be KEY=VALUE, got 'contrast'"):
         parse_options(["contrast"])
