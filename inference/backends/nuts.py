@@ -10,7 +10,7 @@ drawn exactly, where the model allows them). The functional kernel
 (``numpyro.infer.hmc.hmc``) runs inside one ``lax.scan``, so the back-end
 jits, vmaps over runs and compiles once per experiment.
 
-Dense metric (``dense_metric=True``, the default): before each update the
+Dense metric (``dense_metric=True``; off by default, see :func:`nuts`): before each update the
 Hessian of ``U`` on the new history is taken at the mean of the previous
 update's draws, :math:`\nabla^2 U(\bar u) = L L^T` (the logit-space sum for the
 paper's arm), and NUTS runs in the whitened coordinates
@@ -106,11 +106,15 @@ def run_nuts(
 
 
 def whitened_potential(coords):
-    r"""``(z, *history fields, centre, L) -> U(centre + L^{-T} z)``: the potential in the coordinates whitened by ``L L^T``."""
+    r"""``(z, *history fields, centre, L^{-1}) -> U(centre + L^{-T} z)``: the potential in the coordinates whitened by ``L L^T``.
+
+    Row-wise ``u = centre + z @ L^{-1}``: the inverse is formed once per update, so a gradient costs a product,
+    not a triangular solve (which XLA runs one lane at a time under ``vmap``).
+    """
 
     def potential(z, *fields):
-        *hist, centre, chol = fields
-        return coords.potential(centre + solve_triangular(chol.T, z, lower=False), History(*hist))
+        *hist, centre, unwhiten = fields
+        return coords.potential(centre + z @ unwhiten, History(*hist))
 
     return potential
 
@@ -123,7 +127,7 @@ def nuts(
     max_tree_depth: int = 5,
     initial_step_size: float = 0.1,
     contrast: bool | None = None,
-    dense_metric: bool = True,
+    dense_metric: bool = False,
 ) -> Backend:
     """The NUTS back-end over ``spec.flat`` with room for ``spec.capacity`` observations per arm.
 
@@ -141,7 +145,11 @@ def nuts(
         Sample the softmax contrasts and draw the class means exactly (:mod:`inference.coordinates`);
         the default takes them where the model allows.
     dense_metric : bool
-        Whiten by the Hessian at the previous draws' mean before each update (the module docstring).
+        Whiten by the Hessian at the previous draws' mean before each update (the module docstring). Off by
+        default: at the default instance's sizes the trees still reach the depth limit (the posterior of a
+        vague prior cut by a few observations is closer to a truncated Gaussian than to one Gaussian), and the
+        D x D product in every gradient made an update 2.5 times as expensive (8.0 s against 3.2 s for 100
+        runs at a 32-row buffer, 2 cores).
 
     Raises
     ------
@@ -183,11 +191,12 @@ def nuts(
             chol = modified_cholesky(coords.hessian(hist)(centre), flat.log_concave)
         else:
             chol = jnp.eye(coords.dim, dtype=dtype)
+        unwhiten = solve_triangular(chol, jnp.eye(coords.dim, dtype=dtype), lower=True)  # L^{-1}
         start = (state.position - centre) @ chol  # z = L^T (u - centre)
         z, diverging, accept, steps, step_size, mass = run_nuts(
             potential,
             k_run,
-            (*tuple(hist), centre, chol),
+            (*tuple(hist), centre, unwhiten),
             start,
             state.step_size,
             state.inverse_mass,
@@ -195,7 +204,7 @@ def nuts(
             num_samples=num_samples,
             max_tree_depth=max_tree_depth,
         )
-        u = centre + solve_triangular(chol.T, z.T, lower=False).T
+        u = centre + z @ unwhiten
         draws = coords.to_flat(u, coords.draw_exact(k_exact, num_samples, dtype))
         info = NutsInfo(jnp.sum(diverging).astype(dtype), jnp.mean(accept).astype(dtype), jnp.mean(steps).astype(dtype))
         new_centre = jnp.mean(u, axis=0) if dense_metric else centre
