@@ -16,6 +16,9 @@
 (g) the cost of one update of a batch back-end (100 runs at once) as the
     arm's history buffer grows: what the history buckets buy.
 
+``aif-cmab bench --accuracy`` is the accuracy benchmark instead
+(:mod:`evaluation.accuracy`): every back-end's posterior against long NUTS.
+
 Every number is wall time on this machine, after compilation unless named
 compile. Results print as a table and go to JSON.
 """
@@ -48,7 +51,7 @@ TARGETS = {
 PAPER_POLICIES = "aif,ts,ucb,egreedy,softmax,oracle"
 
 #: Wall-time targets (seconds, compilation included) of (f): one 100 x 150 AIF experiment per back-end.
-BACKEND_TARGETS = {"laplace": None, "laplace-batch": 60.0, "vi": 120.0, "nuts": 300.0, "smc": 120.0}
+BACKEND_TARGETS = {"laplace": None, "laplace-batch": 60.0, "vi": 120.0, "nuts": 300.0, "smc": 90.0}
 
 
 def verdict(measured: float, target: float, *, larger_is_better: bool = False) -> str:
