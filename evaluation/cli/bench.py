@@ -31,7 +31,7 @@ def add_parser(sub) -> None:
         default="",
         help="also time one 100-run x 150-step AIF experiment (dynamic scenario, compilation included) "
         "with each of these comma-separated back-ends, e.g. laplace,laplace-batch,vi,nuts,smc "
-        "(minutes each; default: none)",
+        "(minutes each; default: none); with --accuracy, the back-ends compared (default: all)",
     )
     bench.set_defaults(func=handle)
 

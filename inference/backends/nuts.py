@@ -184,7 +184,9 @@ def nuts(
 
     def update(key, state: NutsState, context: Array, outcome: Array, arm: Array | None = None) -> tuple[NutsState, NutsInfo]:
         dtype = state.position.dtype
-        k_run, k_exact = jax.random.split(key)
+        # Raw coordinates draw nothing exactly, so the sampler keeps the whole key: the same draws as before
+        # the contrasts existed, for every model without them.
+        k_run, k_exact = jax.random.split(key) if coords.exact_dim else (key, key)
         hist = append(state.history, context, outcome, arm)
         centre = state.centre
         if dense_metric:
