@@ -140,7 +140,9 @@ def test_softmax_hessian_is_the_program_hessian():
 #:   laplace 0.386, 0.045, 1.43, 0.099 and laplace-batch 0.236, 0.039, 0.45, 0.049 (deterministic);
 #:   smc (128 particles, contrasts) 0.140, 0.238, 0.273, 0.015; smc raw 0.211, 0.372, 0.563, 0.022;
 #:   nuts (400 draws, contrasts) 0.116, 0.166, 0.160, 0.0112; with the Hessian metric 0.131, 0.157, 0.188, 0.0085;
-#:   nuts raw 0.136, 0.216, 0.119, 0.0075;
+#:   nuts raw 0.208, 0.216, 0.129, 0.0109 (worst of six chains: these three key sets with the whole key, as
+#:   now, and with a split one; the mean error ranges 0.06-0.21 over them, so its budget is 1.2 times the worst,
+#:   the 0.25 nuts had before the contrasts);
 #:   vi (contrasts) 0.060, 0.043, 0.179, 0.018; vi raw 0.101, 0.140, 0.508, 0.026.
 #: Budgets are about 1.3 times those (1.5 for the stochastic nuts and vi). The predictive of a Gaussian belief is
 #: read from 4000 of its draws.
@@ -150,7 +152,7 @@ BUDGETS = {
     ("laplace-batch", ""): ({}, (0.3, 0.07, 0.6, 0.065)),
     ("nuts", ""): ({"num_samples": 400}, (0.18, 0.25, 0.24, 0.017)),
     ("nuts", "dense"): ({"num_samples": 400, "dense_metric": True}, (0.2, 0.24, 0.28, 0.013)),
-    ("nuts", "raw"): ({"num_samples": 400, **RAW}, (0.2, 0.32, 0.18, 0.012)),
+    ("nuts", "raw"): ({"num_samples": 400, **RAW}, (0.25, 0.32, 0.2, 0.016)),
     ("vi", ""): ({}, (0.09, 0.065, 0.27, 0.027)),
     ("vi", "raw"): ({**RAW}, (0.15, 0.21, 0.76, 0.039)),
     ("smc", ""): ({}, (0.18, 0.31, 0.36, 0.02)),
