@@ -165,7 +165,10 @@ def nuts(
     if not isinstance(dense_metric, bool):
         raise ValueError(f"nuts: dense_metric must be true or false, got {dense_metric!r}")
     coords = coordinates(spec, contrast, "nuts")
-    potential = whitened_potential(coords)
+    whitened = whitened_potential(coords)
+
+    def plain(u, *fields):
+        return coords.potential(u, History(*fields))
 
     def init(key, prior: GaussianBelief) -> NutsState:
         dtype = prior.mean.dtype
@@ -189,16 +192,16 @@ def nuts(
         k_run, k_exact = jax.random.split(key) if coords.exact_dim else (key, key)
         hist = append(state.history, context, outcome, arm)
         centre = state.centre
-        if dense_metric:
+        if dense_metric:  # NUTS in z = L^T (u - centre), L L^T the Hessian at the previous draws' mean
             chol = modified_cholesky(coords.hessian(hist)(centre), flat.log_concave)
-        else:
-            chol = jnp.eye(coords.dim, dtype=dtype)
-        unwhiten = solve_triangular(chol, jnp.eye(coords.dim, dtype=dtype), lower=True)  # L^{-1}
-        start = (state.position - centre) @ chol  # z = L^T (u - centre)
+            unwhiten = solve_triangular(chol, jnp.eye(coords.dim, dtype=dtype), lower=True)  # L^{-1}
+            potential, args, start = whitened, (*tuple(hist), centre, unwhiten), (state.position - centre) @ chol
+        else:  # NUTS in u itself: no D x D product in the gradients
+            potential, args, start = plain, tuple(hist), state.position
         z, diverging, accept, steps, step_size, mass = run_nuts(
             potential,
             k_run,
-            (*tuple(hist), centre, unwhiten),
+            args,
             start,
             state.step_size,
             state.inverse_mass,
@@ -206,7 +209,7 @@ def nuts(
             num_samples=num_samples,
             max_tree_depth=max_tree_depth,
         )
-        u = centre + z @ unwhiten
+        u = centre + z @ unwhiten if dense_metric else z
         draws = coords.to_flat(u, coords.draw_exact(k_exact, num_samples, dtype))
         info = NutsInfo(jnp.sum(diverging).astype(dtype), jnp.mean(accept).astype(dtype), jnp.mean(steps).astype(dtype))
         new_centre = jnp.mean(u, axis=0) if dense_metric else centre
