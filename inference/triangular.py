@@ -8,15 +8,22 @@ cost dominates at this size. Forward substitution
 
 .. math::
 
-    x_i = \\Big(b_i - \\sum_{k < i} L_{ik} x_k\\Big) / L_{ii}, \\qquad i = 0, \\dots, F - 1,
+    x_k = b_k / L_{kk}, \\qquad b_i \\leftarrow b_i - L_{ik} x_k \\quad (i > k), \\qquad k = 0, \\dots, F - 1,
 
 unrolled over the static ``F`` is a chain of elementwise operations over the
-whole batch, which XLA fuses: about four times faster at 14,000 systems on
-2 CPU cores and as fast at 140 (measured, ``aif-cmab bench``). Back substitution
-for ``L^T x = b`` runs the same recurrence from the last row. The arithmetic
-is that of LAPACK's ``trsv`` (the same operations in the same order up to
-summation order), so the result agrees to round-off; the tests check it against
-``solve_triangular``.
+whole batch, which XLA fuses: about four times faster than LAPACK at 14,000
+systems on 2 CPU cores and as fast at 140 (measured, ``aif-cmab bench``). Back
+substitution for ``L^T x = b`` runs the same recurrence from the last row.
+
+The recurrence is written by columns: step ``k`` updates the unsolved rest of
+``b`` as one vector, so the unrolled program has ``O(F)`` operations rather
+than the ``O(F^2)`` scalar ones of the row-by-row form. The run time is the
+same, and the program JAX traces, batches (once per ``vmap`` level, twice per
+batched ``while_loop``) and XLA compiles is a third the size: at the paper's
+sizes the EFE of all arms at 100 runs traced in 1.1 s instead of 2.5 s and
+compiled in 2.5 s instead of 4.1 s (2 cores). The products and differences
+are LAPACK ``trsv``'s, in another order, so the result agrees to round-off;
+the tests check it against ``solve_triangular``.
 """
 
 import jax.numpy as jnp
@@ -25,6 +32,10 @@ from jax import Array
 
 def forward_substitution(lower: Array, rhs: Array) -> Array:
     """Solve ``L x = b`` for lower-triangular ``L``.
+
+    Column-oriented: ``x_k = b_k / L_kk``, then ``b_{k+1:} -= L_{k+1:, k} x_k``
+    on the rows still unsolved (the same products and differences as the
+    row-oriented recurrence, in another order).
 
     Parameters
     ----------
@@ -38,12 +49,12 @@ def forward_substitution(lower: Array, rhs: Array) -> Array:
     Array, shape (..., F)
     """
     n = lower.shape[-1]
+    rest = jnp.broadcast_to(rhs, jnp.broadcast_shapes(lower.shape[:-1], rhs.shape))
     xs: list[Array] = []
-    for i in range(n):
-        acc = rhs[..., i]
-        for k in range(i):
-            acc = acc - lower[..., i, k] * xs[k]
-        xs.append(acc / lower[..., i, i])
+    for k in range(n):
+        x_k = rest[..., 0] / lower[..., k, k]
+        xs.append(x_k)
+        rest = rest[..., 1:] - lower[..., k + 1 :, k] * x_k[..., None]
     return jnp.stack(xs, axis=-1)
 
 
@@ -52,7 +63,10 @@ def back_substitution_transposed(lower: Array, rhs: Array) -> Array:
 
     .. math::
 
-        x_i = \\Big(b_i - \\sum_{k > i} L_{ki} x_k\\Big) / L_{ii}, \\qquad i = F - 1, \\dots, 0.
+        x_i = \\Big(b_i - \\sum_{k > i} L_{ki} x_k\\Big) / L_{ii}, \\qquad i = F - 1, \\dots, 0,
+
+    column-oriented as :func:`forward_substitution`: ``x_i = b_i / L_ii``, then
+    ``b_{:i} -= L_{i, :i} x_i``.
 
     Parameters
     ----------
@@ -64,37 +78,10 @@ def back_substitution_transposed(lower: Array, rhs: Array) -> Array:
     Array, shape (..., F)
     """
     n = lower.shape[-1]
+    rest = jnp.broadcast_to(rhs, jnp.broadcast_shapes(lower.shape[:-1], rhs.shape))
     xs: list[Array | None] = [None] * n
     for i in reversed(range(n)):
-        acc = rhs[..., i]
-        for k in range(i + 1, n):
-            acc = acc - lower[..., k, i] * xs[k]
-        xs[i] = acc / lower[..., i, i]
+        x_i = rest[..., i] / lower[..., i, i]
+        xs[i] = x_i
+        rest = rest[..., :i] - lower[..., i, :i] * x_i[..., None]
     return jnp.stack(xs, axis=-1)
-
-
-def lower_inverse_sq_norm(lower: Array) -> Array:
-    """``||L^{-1}||_F^2 = tr((L L^T)^{-1})`` by forward substitution on the identity.
-
-    Column ``j`` of ``L^{-1}`` is zero above row ``j``, so only the lower
-    triangle is computed: ``F (F + 1) / 2`` entries.
-
-    Parameters
-    ----------
-    lower : Array, shape (..., F, F)
-
-    Returns
-    -------
-    Array, shape (...)
-    """
-    n = lower.shape[-1]
-    total = jnp.zeros(lower.shape[:-2], dtype=lower.dtype)
-    for j in range(n):
-        col: dict[int, Array] = {j: 1.0 / lower[..., j, j]}
-        for i in range(j + 1, n):
-            acc = -lower[..., i, j] * col[j]
-            for k in range(j + 1, i):
-                acc = acc - lower[..., i, k] * col[k]
-            col[i] = acc / lower[..., i, i]
-        total = total + sum(c * c for c in col.values())
-    return total

@@ -6,7 +6,7 @@ import pytest
 from jax.scipy.linalg import solve_triangular
 
 from inference.laplace_mode import row_outer_products
-from inference.triangular import back_substitution_transposed, forward_substitution, lower_inverse_sq_norm
+from inference.triangular import back_substitution_transposed, forward_substitution
 
 
 def _lower(rng, batch, n):
@@ -39,11 +39,14 @@ def test_substitution_ignores_the_upper_triangle_and_broadcasts(rng):
 
 
 @pytest.mark.parametrize("n", [1, 2, 14])
-def test_inverse_norm_is_the_trace_of_the_inverse(rng, n):
+def test_substitution_on_the_identity_is_the_transposed_inverse_and_gives_the_trace_of_the_inverse(rng, n):
+    """The Laplace mode's ``tr(B^{-1}) = ||R^{-1}||_F^2``, from one substitution with the identity's rows as right-hand sides."""
     lower = _lower(rng, (7,), n)
+    rows = forward_substitution(lower, jnp.eye(n))  # row j solves L x = e_j
+    inverse = np.linalg.inv(np.asarray(lower))
+    np.testing.assert_allclose(rows, np.swapaxes(inverse, -1, -2), rtol=0, atol=1e-12 * np.max(np.abs(inverse)))
     spd = np.asarray(lower @ jnp.swapaxes(lower, -1, -2))
-    expected = np.trace(np.linalg.inv(spd), axis1=-2, axis2=-1)
-    np.testing.assert_allclose(lower_inverse_sq_norm(lower), expected, rtol=1e-9)
+    np.testing.assert_allclose(jnp.sum(rows * rows, axis=(-2, -1)), np.trace(np.linalg.inv(spd), axis1=-2, axis2=-1), rtol=1e-9)
 
 
 def test_row_outer_products_give_the_weighted_gram(rng):
