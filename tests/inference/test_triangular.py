@@ -42,7 +42,7 @@ def test_substitution_ignores_the_upper_triangle_and_broadcasts(rng):
 def test_substitution_on_the_identity_is_the_transposed_inverse_and_gives_the_trace_of_the_inverse(rng, n):
     """The Laplace mode's ``tr(B^{-1}) = ||R^{-1}||_F^2``, from one substitution with the identity's rows as right-hand sides."""
     lower = _lower(rng, (7,), n)
-    rows = forward_substitution(lower, jnp.eye(n))  # row j solves L x = e_j
+    rows = forward_substitution(lower[:, None], jnp.eye(n))  # row j solves L x = e_j (batch dims (7, 1) against (n,))
     inverse = np.linalg.inv(np.asarray(lower))
     np.testing.assert_allclose(rows, np.swapaxes(inverse, -1, -2), rtol=0, atol=1e-12 * np.max(np.abs(inverse)))
     spd = np.asarray(lower @ jnp.swapaxes(lower, -1, -2))
