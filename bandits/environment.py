@@ -92,9 +92,11 @@ def draw_experiment(key: Array, env: EnvironmentArrays, targets: Array, n_runs: 
     """
     check_mode(mode)
 
-    def one_run(run_key):
+    def one_run(run_key, env, targets):
         steps = jnp.arange(targets.shape[0])
         return jax.vmap(lambda t, f: draw_step(jax.random.fold_in(run_key, t), env, f, mode))(steps, targets)
 
     run_keys = jax.vmap(lambda r: jax.random.fold_in(key, r))(jnp.arange(n_runs))
-    return jax.jit(jax.vmap(one_run))(run_keys)
+    # The scene's arrays are arguments, not constants folded into the program: XLA compiles the same
+    # program for every instance of these shapes (in seconds less), and the persistent cache serves them all.
+    return jax.jit(jax.vmap(one_run, in_axes=(0, None, None)))(run_keys, env, jnp.asarray(targets))

@@ -6,6 +6,12 @@ Helpers that tests import live in ``tests/helpers`` (on the path through ``pytho
 import os
 
 os.environ.setdefault("JAX_ENABLE_X64", "1")
+# Compiling is most of the suite's time: XLA's CPU back-end optimises at LLVM level 1 here (the default is 2).
+# The HLO programs are the same; level 1 compiles a belief-based policy's loop about 30 % faster and runs it
+# about 5 % slower (measured on 2 cores). Set XLA_FLAGS to choose otherwise; subprocesses (the CLI, the docs
+# build's notebooks) inherit it.
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=1").strip()
 os.environ.setdefault("MPLBACKEND", "Agg")
 # Compilations persist across test runs in the user cache folder (inference.compilation_cache);
 # the default instance is built once per test session into a private cache (not ~/.cache).

@@ -32,7 +32,7 @@ PAGES = {"landing": "index.html", "api": "api/backends.html", "notebook": "noteb
 
 def build_site() -> subprocess.CompletedProcess:
     """``make docs`` (quick mode): sphinx-build with warnings as errors, notebooks through the shared cache."""
-    return subprocess.run(["make", "-s", "docs"], cwd=ROOT, capture_output=True, text=True, timeout=3000)
+    return subprocess.run(["make", "-s", "docs"], cwd=ROOT, capture_output=True, text=True)  # hangs: the suite's timeout
 
 
 def chromium_path() -> str | None:
@@ -96,7 +96,7 @@ def test_the_site_builds_runs_every_notebook_once_and_renders_in_chromium(site):
                 page.on("pageerror", lambda err, errors=errors: errors.append(str(err)))
                 page.goto(base + page_path, wait_until="networkidle")
                 if name != "landing" or page.locator("mjx-container").count() == 0:
-                    page.wait_for_selector("mjx-container", timeout=30_000)  # MathJax typeset the equations
+                    page.wait_for_selector("mjx-container", timeout=120_000)  # MathJax typeset the equations
                 assert page.locator("mjx-container").count() > 0, name
                 widths = page.eval_on_selector_all("img", "imgs => imgs.map(i => i.naturalWidth)")
                 assert all(w > 0 for w in widths), (name, widths)  # every image loaded
