@@ -94,6 +94,13 @@ class Agent:
     precision : {"float64", "float32"}
         The floating type every method of the agent computes in
         (:func:`models.computing_in`; no global JAX switch). Saved with the agent.
+    compilation_cache : bool
+        Keep the agent's compiled functions in JAX's persistent compilation
+        cache, as the CLI does (:mod:`inference.compilation_cache`; the folder
+        ``~/.cache/aif-cmab/jax`` or ``$AIF_CMAB_JAX_CACHE``, ``off`` there
+        turns it off): a later process, or a reloaded agent, reads them back
+        instead of compiling again. A cache folder you set in JAX yourself is
+        left as it is; ``False`` touches no JAX setting.
     backend_options : dict, optional
         Options of the back-end (see :func:`inference.get_backend`).
     model : str or ArmModel
@@ -132,8 +139,13 @@ class Agent:
         horizon: int | None = None,
         seed: int = 0,
         precision: str = "float64",
+        compilation_cache: bool = True,
     ):
         self.precision = check_precision(precision)
+        if compilation_cache and jax.config.jax_compilation_cache_dir is None:
+            from inference.compilation_cache import enable_compilation_cache
+
+            enable_compilation_cache()
         self.label_names = tuple(label_names)
         self.n_arms, self.n_features = int(n_arms), int(n_features)
         self.policy = make_policy(policy) if isinstance(policy, str) else policy

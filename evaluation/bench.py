@@ -14,7 +14,10 @@
 (f) one 100-run x 150-step AIF experiment (dynamic scenario, default sizes)
     per back-end, wall time with compilation (``--backends``);
 (g) the cost of one update of a batch back-end (100 runs at once) as the
-    arm's history buffer grows: what the history buckets buy.
+    arm's history buffer grows: what the history buckets buy;
+(h) the belief-based policies' compile seconds and run seconds per step (100 runs x 50 steps,
+    dynamic scenario): IDS and Bayes-UCB against Thompson sampling, whose posterior draws
+    are their whole difference.
 
 ``aif-cmab bench --accuracy`` is the accuracy benchmark instead
 (:mod:`evaluation.accuracy`): every back-end's posterior against long NUTS.
@@ -161,6 +164,26 @@ def bench_scaling(n_steps: int = 3, base_runs: int = 10, axes=SCALING, policies=
     return out
 
 
+#: The belief-based policies whose cost per step (h) compares with Thompson sampling's; the target is a ratio.
+POLICY_COSTS = "ts,aif,ids,bayes-ucb"
+#: (h): IDS and Bayes-UCB at most this many times Thompson sampling's run time per step.
+POLICY_COST_RATIO = 2.0
+
+
+def bench_policy_costs(n_runs: int = 100, n_steps: int = 50, policies: str = POLICY_COSTS) -> dict:
+    """(h) compile seconds and run seconds per step of each belief-based policy, dynamic scenario, paper-size instance."""
+    from evaluation.experiment import run_scenario
+
+    ds = run_scenario("dynamic", policies=policies, n_runs=n_runs, n_steps=n_steps, instance=synthetic_instance(0), progress=False)
+    names = [str(p) for p in ds["policy"].values]
+    return {
+        "runs": n_runs,
+        "steps": n_steps,
+        "compile_s": {p: float(ds["compile_seconds"].sel(policy=p)) for p in names},
+        "step_s": {p: float(ds["run_seconds"].sel(policy=p)) / n_steps for p in names},
+    }
+
+
 def bench_experiment_warm(n_runs: int = 100, n_steps: int = 150) -> dict:
     """(b) again in a fresh process: with the persistent compilation cache it compiles nothing new (the warm time)."""
     code = (
@@ -272,7 +295,7 @@ def machine_line(machine: dict) -> str:
 def run_bench(
     *, quick: bool = False, naive: bool = True, naive_path=None, progress: bool = False, backends=(), precision: str = "float64"
 ) -> dict:
-    """All of (a)-(g) ((f) for the ``backends`` named); ``quick`` shrinks (b), (c), (f) and (g) for a smoke test.
+    """All of (a)-(h) ((f) for the ``backends`` named); ``quick`` shrinks (b), (c), (f), (g) and (h) for a smoke test.
 
     Everything but (d) runs at ``precision`` (float64 by default).
 
@@ -295,6 +318,7 @@ def run_bench(
     result["update_growth"] = bench_update_growth(
         lengths=(8, 16) if quick else (16, 32, 64, 128), n_runs=4 if quick else 100, repeats=1 if quick else 3
     )
+    result["policy_costs"] = bench_policy_costs(*((4, 4) if quick else (100, 50)))
     if backends:
         runs, steps = (3, 8) if quick else (100, 150)
         result["backends"] = bench_backends(backends, n_runs=runs, n_steps=steps, progress=progress)
@@ -355,6 +379,21 @@ def format_table(result: dict) -> str:
         if target is not None and (b["runs"], b["steps"]) != (100, 150):
             note = f"<= {target:g} s at 100 x 150 only"
         rows.append((f"(f) AIF, {name}, {b['runs']} x {b['steps']} (compile {b['compile_s']:.0f} s)", f"{b['wall_s']:.1f} s", note))
+    costs = result.get("policy_costs")
+    if costs:
+        ts = costs["step_s"].get("ts")
+        for name, sec in costs["step_s"].items():
+            note = ""
+            if ts and name in ("ids", "bayes-ucb"):
+                ratio = sec / ts
+                note = f"{ratio:.1f}x ts; <= {POLICY_COST_RATIO:g}x: {verdict(ratio, POLICY_COST_RATIO)}"
+            rows.append(
+                (
+                    f"(h) {name} per step, {costs['runs']} runs (compile {costs['compile_s'][name]:.1f} s)",
+                    f"{1e3 * sec:.1f} ms",
+                    note,
+                )
+            )
     growth = result.get("update_growth")
     if growth:
         for length, sec in growth["update_s"].items():

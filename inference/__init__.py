@@ -48,6 +48,7 @@ _EXPORTS = {
     "outcome_moments": "inference.predictive",
     "sample_logits": "inference.predictive",
     "sample_outcome_probs": "inference.predictive",
+    "arms_outcome_probs": "inference.predictive",
 }
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -16,6 +16,7 @@ arm parameter) goes the same way, its logits given by the model's ``logits``.
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 from jax import Array
 
 from inference.belief import LatentBelief, is_draws
@@ -68,6 +69,39 @@ def outcome_moments(integrals: OutcomeIntegrals, key: Array, belief, context: Ar
 def sample_outcome_probs(key: Array, belief, context: Array, n_samples: int) -> Array:
     """Posterior draws of ``p(o | theta, x)``: ``(n_samples, F)``, rows sum to one."""
     return jax.nn.softmax(sample_logits(key, belief, context, n_samples), axis=-1)
+
+
+def arms_outcome_probs(key: Array, beliefs, contexts: Array, n_samples: int) -> Array:
+    """Joint posterior draws of ``p(o | theta_k, x_k)`` for every arm: ``(n_samples, K, F)``, arms independent.
+
+    ``beliefs`` is stacked over the K arms, ``contexts`` is (K, C). A draws
+    belief picks each arm's draws with its own key, as :func:`sample_outcome_probs`.
+    For a Gaussian belief the arms share one set of standard normal rows
+    ``eps_0 .. eps_{M+K-2}`` (M = ``n_samples``): draw ``s`` of arm ``k`` is
+
+    .. math::
+
+        z_k^{(s)} = m_k + L_k \\, \\varepsilon_{s + k}, \\qquad s = 0, \\dots, M - 1,
+
+    so within one joint draw ``s`` the K arms read K distinct rows: every
+    joint draw has exactly the law of independent arms, and every arm's M
+    draws are i.i.d. from its belief. Draws ``s != s'`` share rows across arms
+    (the estimates stay unbiased; their variance is that of this shifted
+    design), and the generator makes ``(M + K - 1) F`` normal numbers instead
+    of ``K M F`` (the normal numbers were about 90 % of the cost of 1024
+    independent draws per arm at the paper's sizes).
+    """
+    n_arms = contexts.shape[0]
+    if is_draws(beliefs):
+        keys = jax.random.split(key, n_arms)
+        return jnp.swapaxes(jax.vmap(lambda k, b, x: sample_outcome_probs(k, b, x, n_samples))(keys, beliefs, contexts), 0, 1)
+
+    logits = jax.vmap(logit_gaussian)(beliefs, contexts)  # mean (K, F), chol (K, F, F)
+    n_out = logits.mean.shape[-1]
+    eps = jax.random.normal(key, (n_samples + n_arms - 1, n_out), logits.mean.dtype)
+    shared = jnp.einsum("sg,kfg->skf", eps, logits.chol)  # every arm on every row: one product, not K small ones
+    z = jnp.stack([shared[k : k + n_samples, k] for k in range(n_arms)], axis=1) + logits.mean  # arm k: rows k .. k + M - 1
+    return jax.nn.softmax(z, axis=-1)
 
 
 def laplace_outcomes(belief, context: Array) -> OutcomeLaplace:

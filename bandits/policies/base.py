@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from inference.predictive import sample_outcome_probs
+from inference.predictive import arms_outcome_probs
 from models import code_label_counts, code_preference
 
 
@@ -194,12 +194,11 @@ def sample_arm(key: Array, probs: Array) -> Array:
 
 
 def target_probability_draws(key: Array, view: DecisionView, n_samples: int) -> Array:
-    """Posterior draws of each arm's hit probability ``psi_k = p(f_p | theta_k, x_k)``: ``(n_samples, K)``.
+    """Joint posterior draws of each arm's hit probability ``psi_k = p(f_p | theta_k, x_k)``: ``(n_samples, K)``.
 
-    Arms are drawn independently, each with its own key, through the shared
-    predictive interface (:func:`inference.predictive.sample_outcome_probs`),
-    so every back-end's belief serves.
+    Arms are independent within each joint draw, through the shared
+    predictive interface (:func:`inference.predictive.arms_outcome_probs`,
+    whose Gaussian path reuses one set of normal rows across arms, shifted), so
+    every back-end's belief serves.
     """
-    keys = jax.random.split(key, view.contexts.shape[0])
-    probs = jax.vmap(lambda k, b, x: sample_outcome_probs(k, b, x, n_samples))(keys, view.belief, view.contexts)
-    return probs[:, :, view.target].T
+    return arms_outcome_probs(key, view.belief, view.contexts, n_samples)[:, :, view.target]

@@ -130,3 +130,28 @@ def test_observe_without_a_key_draws_fresh_randomness_per_update_from_the_agents
     for agent in (a, back):
         agent.observe(0, x[0], 1)
     np.testing.assert_allclose(np.asarray(back.belief.draws[0]), np.asarray(a.belief.draws[0]))
+
+
+def test_an_agent_uses_the_persistent_compilation_cache_unless_told_not_to(tmp_path):
+    """Agent() points JAX's cache at AIF_CMAB_JAX_CACHE (as the CLI does); False, 'off' or a folder set in JAX first win."""
+    import os
+    import subprocess
+    import sys
+
+    code = f"""
+import os, jax
+from bandits import Agent
+def folder(cache, use=True, mine=None):
+    jax.config.update("jax_compilation_cache_dir", mine)
+    os.environ["AIF_CMAB_JAX_CACHE"] = cache
+    Agent(3, 2, ["a", "b", "c"], compilation_cache=use)
+    print(jax.config.jax_compilation_cache_dir)
+folder({str(tmp_path / "jax")!r})
+folder({str(tmp_path / "other")!r}, use=False)
+folder("off")
+folder({str(tmp_path / "other")!r}, mine="/tmp/mine")
+"""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE", "JAX_PERSISTENT"))}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env).stdout.split()
+    assert out == [str(tmp_path / "jax"), "None", "None", "/tmp/mine"]
+    assert (tmp_path / "jax").is_dir() and not (tmp_path / "other").exists()

@@ -248,3 +248,40 @@ def test_bayes_ucb_quantile_level_and_quantiles_by_hand():
     # t = 2 (level 1/2): arm 1's median 0.62 beats arm 0's 0.5; t = 20 (level 0.95): arm 0's 0.96 beats 0.63
     assert int(policy.select(jax.random.PRNGKey(0), view._replace(step=jnp.asarray(1)))[0]) == 1
     assert int(policy.select(jax.random.PRNGKey(0), view._replace(step=jnp.asarray(19)))[0]) == 0
+
+
+def test_joint_draws_are_independent_across_arms_with_each_arm_s_law():
+    """IDS's p*(a) = P(A* = a) needs arms independent within a joint draw; the Gaussian path shares normal rows, shifted.
+
+    F = 2, C = 1 at context 0: psi_k = sigmoid(d_k) with d_k ~ N(mu_k, s_k^2) independent, so
+    P(A* = 0) = Phi((mu_0 - mu_1) / sqrt(s_0^2 + s_1^2)) exactly. Arms reading the *same* rows would give
+    Phi((mu_0 - mu_1) / |s_0 - s_1|) (0.62 against 0.55 here).
+    """
+    from scipy.special import expit, ndtri
+    from scipy.stats import norm
+
+    from bandits.policies.base import target_probability_draws
+    from inference import arms_outcome_probs
+
+    mu, sd = np.array([0.3, 0.0]), np.array([2.0, 1.0])
+    mean = np.zeros((2, 4))
+    mean[:, 2] = mu
+    cov = np.zeros((2, 4, 4))
+    cov[:, 2, 2] = sd**2
+    cov += 1e-12 * np.eye(4)
+    belief = GaussianBelief(jnp.asarray(mean), jnp.asarray(cov))
+    n = 40_000
+    view = _view([0, 0], [0, 0], belief=belief, target=0, pref=np.array([0.8, 0.2]))
+    psi = np.asarray(target_probability_draws(jax.random.PRNGKey(3), view, n))  # (n, 2)
+    p_best = np.mean(psi[:, 0] > psi[:, 1])
+    exact = norm.cdf((mu[0] - mu[1]) / np.hypot(*sd))
+    assert abs(p_best - exact) < 5 * np.sqrt(exact * (1 - exact) / n), (p_best, exact)
+    for k in range(2):  # each arm's draws have its own law: quantiles of psi_k = sigmoid(mu_k + sd_k Phi^-1(level))
+        for level in (0.1, 0.5, 0.9):
+            np.testing.assert_allclose(np.quantile(psi[:, k], level), expit(mu[k] + sd[k] * ndtri(level)), atol=0.01)
+    # the shift itself: arm k's normal row s is arm 0's row s + k; within a draw the rows differ
+    for m in (16, 1):
+        probs = np.asarray(arms_outcome_probs(jax.random.PRNGKey(3), belief, jnp.zeros((2, 1)), m))
+        eps = (np.log(probs[..., 0] / probs[..., 1]) - mu) / sd  # (m, 2)
+        np.testing.assert_allclose(eps[1:, 0], eps[:-1, 1], atol=1e-5)  # the 1e-12 jitter: sd 1e-6 in the other logit
+        assert not np.any(np.isclose(eps[:, 0], eps[:, 1]))

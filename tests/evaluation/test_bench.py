@@ -75,6 +75,9 @@ def test_scaling_and_table_run_on_tiny_sizes():
     table = format_table(fake)
     assert "warm cache (compile 0.7 s)" in table and "<= 20 s: met" in table
     assert "<= 120 s: met" in table and "<= 300 s: missed" in table and "buffer 128" in table and "200.0 ms" in table
+    fake["policy_costs"] = {"runs": 100, "steps": 50, "compile_s": {"ts": 2.0, "ids": 5.0}, "step_s": {"ts": 0.04, "ids": 0.1}}
+    table = format_table(fake)
+    assert "(h) ids per step, 100 runs (compile 5.0 s)" in table and "2.5x ts; <= 2x: missed" in table
 
 
 def test_verdict_and_update_growth_on_tiny_sizes():
