@@ -10,7 +10,9 @@ the upper quantile of the posterior of arm ``k``'s hit probability ``psi_k =
 p(f_p | theta_k, x_k)`` of the current target. Kaufmann et al. prove their
 bound for ``c >= 5`` and recommend ``c = 0`` in practice (the default). The
 quantile is the empirical one of ``n_samples`` posterior draws of ``psi_k``
-(the shared predictive interface, so every back-end serves); it cannot
+(the shared predictive interface, so every back-end serves; for a Gaussian
+belief the arms' draws share normal rows, shifted per arm, see
+``inference.predictive.arms_outcome_probs``); it cannot
 resolve levels above ``1 - 1/n_samples``, so ``n_samples`` should exceed the
 horizon. At ``t = 1`` the level is 0 (the least draw). Ties are broken
 uniformly at random.

@@ -3,7 +3,7 @@
 The reward of arm ``a`` is a hit of the current target, with mean ``psi_a =
 p(f_p | theta_a, x_a)`` under the belief. With ``A* = argmax_k psi_k`` the
 (random) best site, from ``M`` joint posterior draws ``psi^(s)`` (arms
-independent):
+independent within each draw, see ``inference.predictive.arms_outcome_probs``):
 
 .. math::
 
