@@ -199,11 +199,11 @@ def solve_outcome(logit: LogitGaussian, outcome: Array, *, tol: float | None = N
     g = e_o - p
     chol_b = _factor(logit, outer, p)
     h = jnp.diag(p) - jnp.outer(p, p)
-    chol_b_inv = forward_substitution(chol_b, jnp.eye(n_out, dtype=m.dtype))  # rows: R^{-1} e_i, so this is R^{-T}
-    v = chol_b_inv.T @ (logit.chol.T @ h)  # R^{-1} L^T H
+    chol_b_inv_t = forward_substitution(chol_b, jnp.eye(n_out, dtype=m.dtype))  # row i: R^{-1} e_i, so this is R^{-T}
+    v = chol_b_inv_t.T @ (logit.chol.T @ h)  # R^{-1} L^T H
     weight = h - v.T @ v  # (I + H S)^{-1} H, by Woodbury
     log_det = 2.0 * jnp.sum(jnp.log(jnp.diag(chol_b)))
-    trace_inv = jnp.sum(chol_b_inv * chol_b_inv)  # tr(B^{-1}) = tr((I + H S)^{-1}) = ||R^{-1}||_F^2
+    trace_inv = jnp.sum(chol_b_inv_t * chol_b_inv_t)  # tr(B^{-1}) = tr((I + H S)^{-1}) = ||R^{-1}||_F^2
     quad = g @ s @ g
     log_evidence = jax.nn.log_softmax(z)[outcome] - 0.5 * quad - 0.5 * log_det
     kl = 0.5 * (trace_inv - n_out + quad + log_det)
