@@ -140,6 +140,45 @@ def resolve_experiment(
     return Experiment(spec, policies, config, instance)
 
 
+class Simulation(NamedTuple):
+    """What :func:`simulate_scenario` returns: the resolved experiment, its schedule, the shared draws and each policy's records."""
+
+    experiment: Experiment
+    preferences: object  # (T, F)
+    targets: object  # (T,)
+    draws: object  # StepDraw, leading axes (run, step)
+    results: dict  # label -> PolicyResult
+
+
+@with_precision
+def simulate_scenario(scenario: str | Scenario = "stationary", *, precision: str = "float64", **names) -> Simulation:
+    """Resolve and run a scenario (:func:`resolve_experiment`, then the runner); the raw records, before any Dataset.
+
+    ``names`` are those of :func:`run_scenario`. Decision logs
+    (:func:`evaluation.logs.logs_from_experiment`) are made from this.
+    """
+    experiment = resolve_experiment(scenario, **names)
+    spec, policies, config, instance = experiment
+    preferences, targets = spec.schedule(instance, config.n_steps)
+    progress = names.get("progress", True)
+    draws, results = run_experiment(instance, policies, preferences, targets, config, progress=progress, precision=precision)
+    return Simulation(experiment, preferences, targets, draws, results)
+
+
+def results_dataset(simulation: Simulation):
+    """The results Dataset (:func:`evaluation.results.to_dataset`) of a :class:`Simulation`."""
+    spec, policies, config, instance = simulation.experiment
+    return to_dataset(
+        instance,
+        simulation.draws,
+        simulation.results,
+        simulation.preferences,
+        simulation.targets,
+        config,
+        extra_attrs={"scenario": spec.name, "policy_params": {n: repr(p) for n, p in policies.items()}},
+    )
+
+
 @with_precision
 def run_scenario(scenario: str | Scenario = "stationary", *, precision: str = "float64", **names):
     """Run a scenario and return its results Dataset: :func:`resolve_experiment`, then the runner.
@@ -151,16 +190,4 @@ def run_scenario(scenario: str | Scenario = "stationary", *, precision: str = "f
     (``"float64"`` or ``"float32"``) is the floating type of the run
     (:func:`models.computing_in`; no global JAX switch).
     """
-    spec, policies, config, instance = resolve_experiment(scenario, **names)
-    preferences, targets = spec.schedule(instance, config.n_steps)
-    progress = names.get("progress", True)
-    draws, results = run_experiment(instance, policies, preferences, targets, config, progress=progress, precision=precision)
-    return to_dataset(
-        instance,
-        draws,
-        results,
-        preferences,
-        targets,
-        config,
-        extra_attrs={"scenario": spec.name, "policy_params": {n: repr(p) for n, p in policies.items()}},
-    )
+    return results_dataset(simulate_scenario(scenario, precision=precision, **names))

@@ -12,7 +12,11 @@ all policies stack; fields a policy does not compute are NaN.
 Two class attributes say what a policy needs: ``uses_belief`` (the runner
 updates the beliefs only for a policy that reads them) and ``uses_truth``
 (the policy reads ``view.true_psi``, known only in simulation, so an
-:class:`~bandits.agent.Agent` refuses it); :class:`Policy` states the contract.
+:class:`~bandits.agent.Agent` refuses it); a third, ``has_action_probs``,
+says whether ``info.action_probs`` is the policy's exact choice distribution
+(False for Thompson sampling, whose probabilities have no closed form; the
+off-policy estimators then count its choices over many keys).
+:class:`Policy` states the contract.
 
 A policy is a pytree (:func:`traced_hyperparameters`): its numeric
 hyperparameters (epsilon, tau, c, gamma) are leaves, traced when the runner
@@ -37,6 +41,7 @@ class Policy(Protocol):
 
     uses_belief: ClassVar[bool]
     uses_truth: ClassVar[bool]  # optional: a policy that does not say is taken not to (uses_truth())
+    has_action_probs: ClassVar[bool]  # optional: a policy that does not say is taken to have them
 
     def select(self, key: Array, view: "DecisionView") -> tuple[Array, "PolicyInfo"]:
         """Choose an arm from ``view``; return it and the step's :class:`PolicyInfo`."""
@@ -46,6 +51,11 @@ class Policy(Protocol):
 def uses_truth(policy) -> bool:
     """Whether ``policy`` reads the simulator's ``true_psi`` (``uses_truth``, False when a policy does not say)."""
     return bool(getattr(policy, "uses_truth", False))
+
+
+def has_action_probs(policy) -> bool:
+    """Whether ``policy``'s ``info.action_probs`` is its exact choice distribution (``has_action_probs``, True when it does not say)."""
+    return bool(getattr(policy, "has_action_probs", True))
 
 
 def traced_hyperparameters(*names: str):

@@ -20,6 +20,7 @@ class ThompsonSampling:
     """Thompson sampling on ``p(f_p | theta_k, x_k)`` (no hyperparameters)."""
 
     uses_belief = True
+    has_action_probs = False  # P(arm is the argmax of one draw) has no closed form
 
     def select(self, key, view: DecisionView):
         """Draw one outcome distribution per arm from its belief and choose the arm most likely to give the target."""

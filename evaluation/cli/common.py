@@ -69,3 +69,53 @@ def backend_help() -> str:
     from inference.backends import BACKENDS
 
     return ", ".join(f"{name} ({entry.description})" for name, entry in BACKENDS.items())
+
+
+def add_replay_arguments(parser) -> None:
+    """The options of ``fit`` and ``ope`` that say how a log's beliefs are replayed (:mod:`evaluation.logs.replay`)."""
+    parser.add_argument(
+        "--backend", default="laplace", help="inference back-end of the replayed beliefs: " + backend_help() + " (default: laplace)"
+    )
+    parser.add_argument("--backend-option", action="append", default=[], metavar="KEY=VALUE", help="an option of the back-end, repeatable")
+    parser.add_argument("--model", default="softmax_arm", help="arm model of the beliefs (default: softmax_arm, the paper's)")
+    parser.add_argument("--prior-mean", type=float, default=0.5, help="prior mean of every coefficient (default: 0.5, the paper's)")
+    parser.add_argument("--prior-var", type=float, default=5.0, help="prior variance of every coefficient (default: 5, the paper's)")
+    parser.add_argument(
+        "--efe",
+        default="laplace",
+        help="EFE approximation of the replayed predictive and ambiguity: laplace (default), mc, unscented, probit, laplace-bridge",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="PRNG seed of the replay and the sampler (default: 0)")
+
+
+def check_replay_arguments(args) -> None:
+    """The JAX-free checks of :func:`add_replay_arguments`' options."""
+    import math
+
+    from evaluation.cli import catalog
+    from inference.backends import check_backend
+    from inference.validation import check_seed
+
+    check_backend(args.backend)
+    catalog.check_model_name(args.model)
+    catalog.check_approximation_name(args.efe)
+    check_seed(args.seed, "--seed")
+    if not math.isfinite(args.prior_mean):
+        raise ValueError(f"--prior-mean must be finite, got {args.prior_mean}")
+    if not (math.isfinite(args.prior_var) and args.prior_var > 0):
+        raise ValueError(f"--prior-var must be positive and finite, got {args.prior_var}")
+
+
+def replay_config_from(args, log):
+    """The replay's :class:`~evaluation.runner.ExperimentConfig` from the parsed options and the log."""
+    from evaluation.logs.replay import replay_config
+
+    return replay_config(
+        log,
+        backend=args.backend,
+        backend_options=parse_options(args.backend_option),
+        model=args.model,
+        prior_mean=args.prior_mean,
+        prior_var=args.prior_var,
+        seed=args.seed,
+    )

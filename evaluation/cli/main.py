@@ -10,7 +10,7 @@ import os
 import sys
 import time
 
-from evaluation.cli import analyze_efe, bench, combine, instance, list_models, plot, report, run, scene, sweep, trials
+from evaluation.cli import analyze_efe, bench, combine, fit, instance, list_models, log, ope, plot, report, run, scene, sweep, trials
 
 DESCRIPTION = """\
 Contextual multi-armed bandits decided by active inference (Wakayama et al. 2024).
@@ -23,7 +23,7 @@ netCDF, readable by xarray and ArviZ.
 """
 
 #: The command modules, in the order ``--help`` lists them.
-COMMANDS = (run, list_models, plot, trials, sweep, combine, bench, analyze_efe, report, scene, instance)
+COMMANDS = (run, list_models, plot, trials, sweep, combine, bench, analyze_efe, report, scene, instance, log, fit, ope)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,6 +1,7 @@
 """``aif-cmab run``: one scenario's Monte Carlo experiment to a results netCDF."""
 
 import time
+from pathlib import Path
 
 from evaluation.cli.common import POLICY_HELP, backend_help, named_instance, parse_options
 from evaluation.scenarios import packaged_scenario_names
@@ -72,6 +73,13 @@ def add_parser(sub) -> None:
     )
     run.add_argument("--seed", type=int, default=None, help="PRNG seed of the experiment (default: the scenario's, 0)")
     run.add_argument("--out", default="results/results.nc", help="netCDF file to write (default: results/results.nc)")
+    run.add_argument(
+        "--log",
+        default=None,
+        metavar="DIR",
+        help="also write one decision log per policy into DIR (DIR/<policy>.nc: every site's context, the choice, the "
+        "outcome, the preference and the policy's propensities), for 'aif-cmab fit' and 'aif-cmab ope'",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=handle)
 
@@ -96,6 +104,8 @@ def handle(args) -> int:
     if args.seed is not None:
         check_seed(args.seed, "--seed")
     check_output_path(args.out, what="--out")
+    if args.log is not None:
+        check_output_path(args.log, what="--log", folder=True)
     catalog.check_instance_spec(args.instance)
     if args.policies is not None:
         catalog.check_policy_names(args.policies, extra=scenario_policy_labels(args.scenario))
@@ -105,7 +115,7 @@ def handle(args) -> int:
     backend_options = parse_options(args.backend_option)
 
     from bandits.policies import parse_policies
-    from evaluation.experiment import run_scenario
+    from evaluation.experiment import results_dataset, simulate_scenario
     from evaluation.results import final_regret_table, trouble_lines, write_netcdf
     from models import get_model
 
@@ -114,7 +124,7 @@ def handle(args) -> int:
         parse_policies(args.policies, extra=scenario.policies)  # an empty or repeated list
     t0 = time.perf_counter()
     instance = named_instance(args.instance)
-    ds = run_scenario(
+    simulation = simulate_scenario(
         scenario,
         policies=args.policies,
         n_runs=args.runs,
@@ -130,6 +140,7 @@ def handle(args) -> int:
         model_options=model_options or None,
         precision=args.precision,
     )
+    ds = results_dataset(simulation)
     path = write_netcdf(ds, args.out)
     realized, site = final_regret_table(ds, "realized_regret"), final_regret_table(ds, "site_regret")
     print(f"wrote {path} ({time.perf_counter() - t0:.1f} s)")
@@ -141,4 +152,13 @@ def handle(args) -> int:
         print(f"  {name:>{width}}  {float(r['mean']):8.2f} ± {float(r['sd']):6.2f}  {float(s['mean']):7.2f} ± {float(s['sd']):5.2f}")
     for line in trouble_lines(ds):
         print(f"warning: {line}")
+    if args.log is not None:
+        from evaluation.logs import logs_from_experiment, write_log
+        from evaluation.logs.decision_log import log_file_name
+
+        spec, _, config, instance = simulation.experiment
+        logs = logs_from_experiment(instance, simulation.draws, simulation.results, simulation.preferences, simulation.targets)
+        for name, log in logs.items():
+            log.attrs["scenario"] = spec.name
+            print(f"wrote {write_log(log, Path(args.log) / log_file_name(name))} (decision log of {name})")
     return 0

@@ -1,0 +1,158 @@
+"""A user's own log as CSV, converted to a decision log (:mod:`evaluation.logs.decision_log`).
+
+One row per decision *and site* (long format), since the EFE of the sites
+not chosen needs their contexts too:
+
+=============  =========================================================
+column         meaning
+=============  =========================================================
+``run``        optional: the episode (default 0)
+``step``       the decision's index within its run (0, 1, ...)
+``site``       the site (an index 0..K-1, or a name)
+``chosen``     1 on the row of the site chosen at that step, else 0
+``outcome``    the label observed at the chosen site (an index or a name); empty elsewhere
+``propensity`` optional: the behaviour's probability of this site at this step
+``target``     optional: the label preferred at this step (or ``--target``)
+``x0`` ...     the context's features, in order (columns whose names start with ``x``)
+=============  =========================================================
+
+Every run must have every step from 0 and every site at each step, with
+exactly one chosen site; a missing or repeated cell is refused by name.
+"""
+
+import numpy as np
+import pandas as pd
+
+from bandits.preferences import target_preference
+from evaluation.logs.decision_log import make_log
+
+REQUIRED = ("step", "site", "chosen", "outcome")
+
+
+def _as_index(values, names: list[str], what: str) -> np.ndarray:
+    """Indices from a column of indices or names."""
+    out = []
+    for v in values:
+        s = str(v).strip()
+        if s in names:
+            out.append(names.index(s))
+        elif s.lstrip("-").isdigit():
+            out.append(int(s))
+        else:
+            raise ValueError(f"unknown {what} {s!r}; known: {', '.join(names)}")
+    return np.asarray(out, dtype=np.int64)
+
+
+def log_from_csv(path, *, labels, target=None, p_target: float = 0.8, behaviour: str = "csv", horizon: int | None = None):
+    """Read the CSV at ``path`` (module docstring) into a checked decision log.
+
+    Parameters
+    ----------
+    path : str or Path
+    labels : sequence of str
+        The F label names, in the model's order.
+    target : str or int, optional
+        The preferred label at every step, when the CSV has no ``target`` column.
+    p_target : float
+        The preference's probability on the target (the rest shared equally).
+    behaviour : str
+        The behaviour policy's label, stored in the log.
+    horizon : int, optional
+
+    Raises
+    ------
+    ValueError
+        One line naming the problem: a missing column, no feature column, a
+        missing or repeated (run, step, site), not one chosen site per step,
+        an unknown label or site, no target.
+    """
+    from bandits.files import check_input_path
+
+    path = check_input_path(path, what="CSV log")
+    try:
+        df = pd.read_csv(path, skipinitialspace=True)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path} is not a readable CSV ({str(err).splitlines()[0]})") from None
+    where = f"{path}"
+    missing = [c for c in REQUIRED if c not in df.columns]
+    if missing:
+        raise ValueError(f"{where}: missing column(s) {', '.join(missing)}; a CSV log needs {', '.join(REQUIRED)} and x0, x1, ...")
+    features = [c for c in df.columns if str(c).startswith("x")]
+    if not features:
+        raise ValueError(f"{where}: no context column (names starting with x: x0, x1, ...)")
+    labels = [str(x) for x in labels]
+    if "run" not in df.columns:
+        df["run"] = 0
+    raw = df["site"].astype(str).str.strip()
+    if raw.str.fullmatch(r"\d+").all():  # indices
+        df["site_index"], site_names = raw.astype(int), None
+        n_sites = int(df["site_index"].max()) + 1
+    else:  # names, in the order they first appear
+        site_names = list(dict.fromkeys(raw))
+        df["site_index"], n_sites = raw.map({n: i for i, n in enumerate(site_names)}), len(site_names)
+    runs, steps = sorted(df["run"].unique()), sorted(df["step"].unique())
+    n_runs, n_steps = len(runs), len(steps)
+    if steps != list(range(n_steps)):
+        raise ValueError(f"{where}: steps must run 0, 1, ..., {n_steps - 1} in every run, found {steps[:5]}...")
+    cell = df.groupby(["run", "step", "site_index"]).size()
+    if len(cell) != n_runs * n_steps * n_sites or cell.max() > 1:
+        raise ValueError(
+            f"{where}: every (run, step, site) must appear exactly once; found {len(df)} rows for {n_runs} x {n_steps} x {n_sites}"
+        )
+    df = df.sort_values(["run", "step", "site_index"])
+    df["run_index"] = df["run"].map({r: i for i, r in enumerate(runs)})
+    shape = (n_runs, n_steps, n_sites)
+    chosen = df["chosen"].to_numpy().reshape(shape)
+    if not np.isin(chosen, (0, 1)).all() or np.any(chosen.sum(-1) != 1):
+        raise ValueError(f"{where}: 'chosen' must be 0 or 1 with exactly one chosen site per (run, step)")
+    choice = chosen.argmax(-1)
+    picked = df[df["chosen"] == 1]
+    observed = _as_index(picked["outcome"], labels, "label").reshape(n_runs, n_steps)
+    contexts = df[features].to_numpy(dtype=float).reshape(shape + (len(features),))
+    if "target" in df.columns:
+        targets = _as_index(picked["target"], labels, "target label").reshape(n_runs, n_steps)
+    elif target is not None:
+        targets = np.full((n_runs, n_steps), _as_index([target], labels, "target label")[0])
+    else:
+        raise ValueError(f"{where}: no target: give the CSV a 'target' column or pass the preferred label (--target)")
+    if targets.min() < 0 or targets.max() >= len(labels):
+        raise ValueError(f"target labels must be in 0..{len(labels) - 1}")
+    table = np.stack([target_preference(t, len(labels), p_target) for t in range(len(labels))])
+    propensity = df["propensity"].to_numpy(dtype=float).reshape(shape) if "propensity" in df.columns else None
+    return make_log(
+        contexts,
+        choice,
+        observed,
+        table[targets],
+        label_names=labels,
+        arm_names=site_names,
+        propensity=propensity,
+        behaviour=behaviour,
+        horizon=horizon,
+        attrs={"source": str(path), "p_target": float(p_target)},
+    )
+
+
+def log_to_csv(log, path) -> None:
+    """Write a decision log in the CSV form this module reads (for exchange; round-trips with :func:`log_from_csv`)."""
+    from bandits.files import write_text
+
+    n_runs, n_steps, n_arms, n_features = log["contexts"].shape
+    r, t, k = np.meshgrid(np.arange(n_runs), np.arange(n_steps), np.arange(n_arms), indexing="ij")
+    choice = log["choice"].values
+    chosen = (choice[..., None] == k).astype(int)
+    labels = np.asarray(log["outcome"].values)
+    outcome = np.where(chosen == 1, labels[np.broadcast_to(log["observed"].values[..., None], chosen.shape)], "")
+    frame = {
+        "run": r.ravel(),
+        "step": t.ravel(),
+        "site": np.asarray(log["arm"].values)[k.ravel()],
+        "chosen": chosen.ravel(),
+        "outcome": outcome.ravel(),
+        "target": labels[np.broadcast_to(log["target"].values[..., None], chosen.shape)].ravel(),
+    }
+    if int(log.attrs.get("has_propensity", 0)):
+        frame["propensity"] = log["propensity"].values.ravel()
+    for c in range(n_features):
+        frame[f"x{c}"] = log["contexts"].values[..., c].ravel()
+    write_text(path, pd.DataFrame(frame).to_csv(index=False))

@@ -1,0 +1,216 @@
+"""Inverse active inference: the precision and preferences that explain a log's choices.
+
+An active-inference agent chooses site k with probability
+``q_t(k) = softmax_k(-gamma G_t(k; p))`` (the paper's eqs. 7-8). With the
+beliefs replayed from the log (:func:`evaluation.logs.replay.replay_log`),
+``G_t(k; p) = A_t(k) - sum_o q_t(o|k) log p(o)`` is known up to the
+preference ``p``, so the choices are a NumPyro model in ``gamma`` and ``p``
+(docs/design.md, section "Learning from logs"):
+
+.. math::
+
+    a_t \\sim \\mathrm{Categorical}\\big(\\mathrm{softmax}_k(-\\gamma A_t(k)
+            + \\gamma \\textstyle\\sum_o q_t(o|k) \\log p_{s(t)}(o))\\big),
+    \\qquad \\gamma \\sim \\mathrm{LogNormal}(\\log 10, 1.5),
+
+with one preference per *segment* ``s(t)`` (a stretch of steps over which
+the log's own target stays the same: the whole log for a stationary mission,
+each period of a schedule). Two priors over a segment's preference:
+
+- ``"target"`` (the paper's family): an unknown target label ``j`` (uniform,
+  summed out exactly) with probability ``p_target ~ Uniform(1/F, 1)`` and
+  ``(1 - p_target) / (F - 1)`` on every other label, so the target is the
+  most preferred label. Only ``d = log p_target - log((1 - p_target)/(F - 1))``
+  enters (a constant added to ``log p`` cancels in the softmax), so the
+  likelihood of segment s is ``logsumexp_j sum_{t in s} log softmax(-gamma A_t
+  + gamma d Q_t(., j))[a_t] - log F``. The posterior probability of each
+  target comes with the draws (``target_probs``).
+- ``"dirichlet"``: ``p_s ~ Dirichlet(concentration 1_F)``, any preference.
+
+``runs="each"`` gives every run of the log its own parameters (one NUTS over
+their product, whose marginals are the runs' separate posteriors: how
+recovery is checked over repeated logs); ``"joint"`` one operator for all runs.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import numpyro
+import numpyro.distributions as dist
+import xarray as xr
+from numpyro.infer import MCMC, NUTS
+
+from evaluation.logs.replay import Replay
+from models import get_model, with_precision
+
+#: The preference priors of :func:`fit_preferences`.
+PREFERENCE_PRIORS = ("target", "dirichlet")
+#: The log-normal prior of the precision: ``(loc, scale)`` of ``log gamma``, centred at 10, 90 % within 0.85 .. 118.
+GAMMA_PRIOR = (math.log(10.0), 1.5)
+
+
+def segments(targets: np.ndarray, runs: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Segment index of each decision, the group (run or all runs) of each segment, and its logged target.
+
+    ``targets`` is the log's (R, T) target. A segment is a stretch of steps
+    with one logged target; with ``runs="joint"`` the runs' k-th stretches of
+    the same target are one segment (one operator, one schedule).
+
+    Returns
+    -------
+    segment : (R, T) int, index into the segments
+    group : (S,) int, the parameter group of each segment (0 for ``"joint"``, the run for ``"each"``)
+    logged : (S,) int, each segment's logged target
+    """
+    if runs not in ("each", "joint"):
+        raise ValueError(f"runs must be 'each' or 'joint', got {runs!r}")
+    keys, segment = {}, np.zeros(targets.shape, dtype=np.int64)
+    groups, logged = [], []
+    for r, row in enumerate(np.asarray(targets)):
+        ordinal = np.concatenate([[0], np.cumsum(row[1:] != row[:-1])])
+        for t, (o, target) in enumerate(zip(ordinal, row)):
+            key = (r if runs == "each" else 0, int(o), int(target))
+            if key not in keys:
+                keys[key] = len(keys)
+                groups.append(key[0])
+                logged.append(int(target))
+            segment[r, t] = keys[key]
+    return segment, np.asarray(groups), np.asarray(logged)
+
+
+def choice_model(offset, q, choice, segment, group, n_groups, *, prior="target", concentration=1.0, gamma_prior=GAMMA_PRIOR):
+    """The NumPyro program of the choices (module docstring); flat over decisions N.
+
+    Parameters
+    ----------
+    offset : (N, K) ``A_t(k)``
+    q : (N, K, F) ``q_t(o | k)``
+    choice : (N,) int
+    segment : (N,) int, each decision's segment
+    group : (S,) int, each segment's parameter group
+    n_groups : int
+    """
+    n_labels = q.shape[-1]
+    n_segments = group.shape[0]
+    with numpyro.plate("group", n_groups):
+        gamma = numpyro.sample("gamma", dist.LogNormal(*gamma_prior))
+        if prior == "target":
+            p_target = numpyro.sample("p_target", dist.Uniform(1.0 / n_labels, 1.0))
+    g = gamma[group][segment][:, None]  # (N, 1)
+    if prior == "target":
+        d = jnp.log(p_target) - jnp.log((1.0 - p_target) / (n_labels - 1))
+        gd = (gamma * d)[group][segment][:, None, None]
+        logits = -g[..., None] * offset[..., None] + gd * q  # (N, K, F): candidate target j last
+        ll = jnp.take_along_axis(logits, choice[:, None, None], axis=1)[:, 0] - jax.nn.logsumexp(logits, axis=1)  # (N, F)
+        seg_ll = jax.ops.segment_sum(ll, segment, num_segments=n_segments)  # (S, F)
+        numpyro.deterministic("target_probs", jax.nn.softmax(seg_ll, axis=-1))
+        numpyro.factor("choices", jnp.sum(jax.nn.logsumexp(seg_ll, axis=-1) - jnp.log(n_labels)))
+    else:
+        with numpyro.plate("segment", n_segments):
+            pref = numpyro.sample("preference", dist.Dirichlet(jnp.full(n_labels, concentration)))
+        log_pref = jnp.log(pref)[segment]  # (N, F)
+        logits = -g * (offset - jnp.einsum("nkf,nf->nk", q, log_pref))
+        numpyro.sample("choice", dist.Categorical(logits=logits), obs=choice)
+
+
+def check_fit_inputs(log: xr.Dataset, replay: Replay | None, model: str, prior: str, concentration: float) -> None:
+    """Refuse, with one line, what the fit cannot use (``replay=None``: before the replay is made)."""
+    if prior not in PREFERENCE_PRIORS:
+        raise ValueError(f"unknown preference prior {prior!r}; choose one of {', '.join(PREFERENCE_PRIORS)}")
+    if not (np.isfinite(concentration) and concentration > 0):
+        raise ValueError(f"the Dirichlet concentration must be positive and finite, got {concentration}")
+    if get_model(model).binary:
+        raise ValueError(f"model {model!r} sees only hit or miss of the logged target, so its EFE cannot tell one preference from another")
+    if replay is not None and replay.q.shape[:3] != log["propensity"].shape:
+        raise ValueError(f"the replay is {replay.q.shape[:3]} (run, step, arm), the log {log['propensity'].shape}")
+
+
+@with_precision
+def fit_preferences(
+    log: xr.Dataset,
+    replay: Replay,
+    *,
+    prior: str = "target",
+    runs: str = "joint",
+    concentration: float = 1.0,
+    model: str = "softmax_arm",
+    num_warmup: int = 500,
+    num_samples: int = 500,
+    num_chains: int = 2,
+    seed: int = 0,
+    progress: bool = False,
+    precision: str = "float64",
+) -> xr.DataTree:
+    """NUTS over the choice model of ``log`` with its replayed beliefs; the posterior as an ArviZ DataTree.
+
+    Parameters
+    ----------
+    log : Dataset
+        A decision log.
+    replay : Replay
+        :func:`~evaluation.logs.replay.replay_log` of ``log`` (any approximation and back-end).
+    prior : {"target", "dirichlet"}
+    runs : {"joint", "each"}
+    concentration : float
+        The Dirichlet prior's concentration (``prior="dirichlet"``).
+    model : str
+        The arm model the replay used (a binary model is refused).
+    num_warmup, num_samples, num_chains, seed : NUTS settings (chains vectorised).
+    progress : bool
+    precision : {"float64", "float32"}
+
+    Returns
+    -------
+    DataTree
+        ``posterior`` with ``gamma`` (group), ``p_target`` (group) and
+        ``target_probs`` (segment, outcome), or ``preference`` (segment,
+        outcome); ``sample_stats``; attrs with each segment's group and logged target.
+    """
+    import arviz as az
+
+    check_fit_inputs(log, replay, model, prior, concentration)
+    segment, group, logged = segments(log["target"].values, runs)
+    n_groups = int(group.max()) + 1
+    n_arms, n_labels = replay.q.shape[-2:]
+    flat = lambda a: jnp.asarray(a.reshape((-1,) + a.shape[2:]))  # noqa: E731
+    args = (flat(replay.offset()), flat(replay.q), flat(log["choice"].values.astype(np.int32)), flat(segment), jnp.asarray(group), n_groups)
+    mcmc = MCMC(
+        NUTS(choice_model),
+        num_warmup=num_warmup,
+        num_samples=num_samples,
+        num_chains=num_chains,
+        chain_method="vectorized",
+        progress_bar=progress,
+    )
+    mcmc.run(jax.random.PRNGKey(seed), *args, prior=prior, concentration=concentration, extra_fields=("accept_prob",))
+    group_name = "run" if runs == "each" else "group"
+    dims = {"gamma": [group_name], "p_target": [group_name], "target_probs": ["segment", "outcome"], "preference": ["segment", "outcome"]}
+    coords = {group_name: np.arange(n_groups), "segment": np.arange(len(group)), "outcome": list(log["outcome"].values)}
+    samples = mcmc.get_samples(group_by_chain=True)
+    tree = az.from_dict(
+        {"posterior": {k: np.asarray(v) for k, v in samples.items()}, "sample_stats": _sample_stats(mcmc)},
+        dims={k: v for k, v in dims.items() if k in samples},
+        coords=coords,
+    )
+    tree.attrs.update(
+        {
+            "prior": prior,
+            "runs": runs,
+            "concentration": float(concentration),
+            "gamma_prior": f"LogNormal({GAMMA_PRIOR[0]:.4f}, {GAMMA_PRIOR[1]})",
+            "segment_group": group.astype(np.int64).tolist(),
+            "segment_logged_target": logged.astype(np.int64).tolist(),
+            "behaviour": str(log.attrs.get("behaviour", "unknown")),
+        }
+    )
+    return tree
+
+
+def _sample_stats(mcmc) -> dict:
+    extra = mcmc.get_extra_fields(group_by_chain=True)
+    out = {"diverging": np.asarray(extra["diverging"])}
+    if "accept_prob" in extra:
+        out["acceptance_rate"] = np.asarray(extra["accept_prob"])
+    return out
