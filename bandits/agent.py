@@ -5,6 +5,9 @@ each site, goes to the chosen site, and reports the outcome with
 :meth:`Agent.observe`. The scientist may change the preference at any time
 (:meth:`Agent.set_preference`). The state (beliefs, counts, rewards,
 preference, hyperparameters) is saved to netCDF and loaded back; no pickle.
+Every decision followed by the outcome at the chosen site is also kept as a
+decision log (:meth:`Agent.decision_log`, :mod:`bandits.decision_log`), for
+``aif-cmab fit`` and ``aif-cmab ope``.
 """
 
 import json
@@ -17,7 +20,7 @@ import xarray as xr
 
 from bandits.netcdf import check_format, format_stamp
 from bandits.policies import POLICIES, make_policy
-from bandits.policies.base import decision_view, uses_truth
+from bandits.policies.base import decision_view, has_action_probs, uses_truth
 from bandits.preferences import target_preference, validate_preference
 from inference.arms import INIT_STREAM, arm_beliefs
 from inference.backends import fallback_backend
@@ -52,6 +55,37 @@ def _as_array(value, dtype, name: str):
         return jnp.asarray(np.asarray(value, dtype=float), dtype=dtype)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
+
+
+def _read_decisions(ds: xr.Dataset, agent, path) -> list[dict]:
+    """The decision log saved in an agent file, checked as a log (:func:`bandits.decision_log.make_log`)."""
+    from bandits.decision_log import make_log
+
+    try:
+        prop = ds["log_propensity"].values
+        has_prop = not np.all(np.isnan(prop))
+        make_log(
+            ds["log_contexts"].values[None],
+            ds["log_choice"].values[None],
+            ds["log_observed"].values[None],
+            ds["log_preference"].values[None],
+            label_names=agent.label_names,
+            propensity=prop[None] if has_prop else None,
+        )
+    except (KeyError, ValueError) as err:
+        raise ValueError(f"{path}: the saved decision log is not consistent: {err}") from None
+    if ds["log_contexts"].shape[1:] != (agent.n_arms, agent.n_features):
+        raise ValueError(f"{path}: the saved decision log's contexts are {ds['log_contexts'].shape[1:]}, not (K, C)")
+    return [
+        {
+            "contexts": ds["log_contexts"].values[i],
+            "choice": int(ds["log_choice"].values[i]),
+            "observed": int(ds["log_observed"].values[i]),
+            "preference": ds["log_preference"].values[i],
+            "propensity": prop[i] if has_prop else None,
+        }
+        for i in range(ds.sizes["decision"])
+    ]
 
 
 class Agent:
@@ -181,6 +215,9 @@ class Agent:
         self.reward_sums = np.zeros(n_arms)
         self.label_counts = np.zeros((self.n_arms, self.n_outcomes), dtype=np.int64)
         self.last_info = None
+        self.decisions: list[dict] = []  # the decision log's rows: a decide() and the observe() of its site
+        self.unlogged_observations = 0  # observations with no decide() before them (not in the log)
+        self._pending = None
         self.set_preference(0 if preference is None else preference)
         self._select = jax.jit(self.policy.select)
         self._update = jax.jit(self._arms.update)
@@ -254,6 +291,14 @@ class Agent:
             horizon=jnp.asarray(self.horizon),
         )
         arm, self.last_info = self._select(key, view)
+        probs = np.asarray(self.last_info.action_probs, dtype=float)
+        propensity = probs if has_action_probs(self.policy) and np.all(np.isfinite(probs)) else None
+        self._pending = {
+            "contexts": np.asarray(contexts, dtype=float),
+            "choice": int(arm),
+            "propensity": propensity,
+            "preference": self.preference.copy(),  # the preference in force when it decided
+        }
         return int(arm)
 
     @with_precision
@@ -286,9 +331,53 @@ class Agent:
         # all checks passed and the update ran: only now does the agent change
         self.state = state
         self.last_update_info = {k: np.asarray(v) for k, v in info_dict(info).items()}
+        pending, self._pending = self._pending, None
+        if pending is not None and pending["choice"] == arm and np.array_equal(pending["contexts"][arm], np.asarray(context, float)):
+            self.decisions.append({**pending, "observed": outcome})
+        else:
+            self.unlogged_observations += 1
         self.counts[arm] += 1
         self.reward_sums[arm] += float(outcome == self.target)
         self.label_counts[arm, outcome] += 1
+
+    def decision_log(self, *, arm_names=None):
+        """The agent's decisions so far as a decision log (one run; :mod:`bandits.decision_log`).
+
+        A row is a :meth:`decide` and the :meth:`observe` of the site it chose
+        (at the context it showed then); an observation without such a decision
+        is not in the log (:attr:`unlogged_observations` counts them). The
+        propensities are the policy's ``action_probs`` when it has them.
+
+        Raises
+        ------
+        ValueError
+            When no decision has been logged yet.
+        """
+        from bandits.decision_log import make_log
+
+        rows = self.decisions
+        if not rows:
+            raise ValueError("the agent has logged no decision yet (a decide() followed by observe() of the chosen site)")
+        stack = lambda k: np.stack([r[k] for r in rows])[None]  # noqa: E731
+        has_prop = all(r["propensity"] is not None for r in rows)
+        return make_log(
+            stack("contexts"),
+            stack("choice"),
+            stack("observed"),
+            stack("preference"),
+            label_names=self.label_names,
+            arm_names=arm_names,
+            propensity=stack("propensity") if has_prop else None,
+            behaviour=self.policy_name,
+            horizon=self.horizon,
+            attrs={"agent": {"backend": self.backend_name, "model": self.model.name, "unlogged_observations": self.unlogged_observations}},
+        )
+
+    def write_log(self, path, *, arm_names=None):
+        """Write :meth:`decision_log` to ``path`` atomically (netCDF)."""
+        from bandits.decision_log import write_log
+
+        return write_log(self.decision_log(arm_names=arm_names), path)
 
     @with_precision
     def to_dataset(self) -> xr.Dataset:
@@ -319,6 +408,7 @@ class Agent:
             "prior_mean": self.prior_mean,
             "prior_var": self.prior_var,
             "n_features": self.n_features,
+            "unlogged_observations": self.unlogged_observations,
         }
         data = {
             "counts": ("arm", self.counts),
@@ -326,6 +416,15 @@ class Agent:
             "label_counts": (("arm", "outcome"), self.label_counts),
             "preference": ("outcome", self.preference),
         }
+        if self.decisions:  # the decision log, so that a save and a load lose none of it
+            rows = self.decisions
+            nan = np.full(self.n_arms, np.nan)
+            data["log_contexts"] = (("decision", "arm", "feature"), np.stack([r["contexts"] for r in rows]))
+            data["log_choice"] = ("decision", np.array([r["choice"] for r in rows], dtype=np.int32))
+            data["log_observed"] = ("decision", np.array([r["observed"] for r in rows], dtype=np.int32))
+            data["log_preference"] = (("decision", "outcome"), np.stack([r["preference"] for r in rows]))
+            props = [nan if r["propensity"] is None else r["propensity"] for r in rows]
+            data["log_propensity"] = (("decision", "arm"), np.stack(props))
         lead = () if self._arms.pooled else ("arm",)
         for name, leaf in zip(state_variable_names(self.state), jax.tree.leaves(self.state)):
             leaf = np.asarray(leaf)
@@ -452,4 +551,7 @@ class Agent:
         agent.reward_sums = ds["reward_sums"].values.astype(float)
         if "label_counts" in ds:
             agent.label_counts = ds["label_counts"].values.astype(np.int64)
+        if "log_choice" in ds:
+            agent.decisions = _read_decisions(ds, agent, path)
+        agent.unlogged_observations = int(config.get("unlogged_observations", 0))
         return agent

@@ -154,7 +154,7 @@ def handle(args) -> int:
         print(f"warning: {line}")
     if args.log is not None:
         from evaluation.logs import logs_from_experiment, write_log
-        from evaluation.logs.decision_log import log_file_name
+        from bandits.decision_log import log_file_name
 
         spec, _, config, instance = simulation.experiment
         logs = logs_from_experiment(instance, simulation.draws, simulation.results, simulation.preferences, simulation.targets)

@@ -1,4 +1,4 @@
-"""A user's own log as CSV, converted to a decision log (:mod:`evaluation.logs.decision_log`).
+"""A user's own log as CSV, converted to a decision log (:mod:`bandits.decision_log`).
 
 One row per decision *and site* (long format), since the EFE of the sites
 not chosen needs their contexts too:
@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from bandits.preferences import target_preference
-from evaluation.logs.decision_log import make_log
+from bandits.decision_log import make_log
 
 REQUIRED = ("step", "site", "chosen", "outcome")
 

@@ -44,7 +44,7 @@ from typing import NamedTuple
 import numpy as np
 import xarray as xr
 
-from evaluation.logs.decision_log import has_propensity
+from bandits.decision_log import has_propensity
 
 #: The estimators of :func:`evaluate_policy`, in the order they are reported.
 ESTIMATORS = ("ips", "snips", "dr", "dm", "pdis", "wpdis")

@@ -92,7 +92,7 @@ def replay_log(
     Parameters
     ----------
     log : Dataset
-        A decision log (:mod:`evaluation.logs.decision_log`).
+        A decision log (:mod:`bandits.decision_log`).
     config : ExperimentConfig, optional
         Model, back-end, prior and seed (:func:`replay_config`); its sizes must be the log's.
     method : str

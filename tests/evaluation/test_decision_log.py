@@ -9,7 +9,7 @@ from bandits.policies import ActiveInference, EpsilonGreedy, ThompsonSampling
 from bandits.preferences import StationaryPreference
 from evaluation.logs import logs_from_experiment, make_log, read_log, write_log
 from evaluation.logs.csv_log import log_from_csv, log_to_csv
-from evaluation.logs.decision_log import log_file_name
+from bandits.decision_log import log_file_name
 from evaluation.runner import ExperimentConfig, run_experiment
 
 

@@ -77,3 +77,34 @@ def test_a_policy_that_needs_the_truth_needs_a_simulated_log(simulated):
     np.testing.assert_allclose(replay.policy_probs["oracle"], best / best.sum(-1, keepdims=True))
     with pytest.raises(ValueError, match="needs the true parameters"):
         replay_log(log.drop_vars("psi"), policies={"oracle": Oracle()})
+
+
+def test_an_agents_log_survives_a_save_and_replays_to_its_own_efe(tmp_path):
+    """A robot's Agent: 8 decisions, a preference change between them, one observation with no decision."""
+    from bandits.agent import Agent
+
+    agent = Agent(3, 2, ["a", "b", "c"], policy="aif", preference="c", compilation_cache=False)
+    rng = np.random.default_rng(0)
+    efe = []
+    for t in range(8):
+        if t == 4:
+            agent.set_preference("a")
+        x = rng.normal(size=(3, 2))
+        arm = agent.decide(jax.random.PRNGKey(t), x)
+        efe.append(np.asarray(agent.last_info.efe))
+        agent.observe(arm, x[arm], int(rng.integers(3)))
+    agent.save(tmp_path / "agent.nc")
+    loaded = Agent.load(tmp_path / "agent.nc")
+    log = loaded.decision_log()
+    assert log.sizes["step"] == 8 and log.attrs["has_propensity"] == 1 and log.attrs["behaviour"] == "aif"
+    assert log["target"].values.tolist() == [[2, 2, 2, 2, 0, 0, 0, 0]]
+    replay = replay_log(log)
+    np.testing.assert_allclose(replay.efe(np.log(log["preference"].values))[0], np.stack(efe), atol=1e-10)
+    loaded.observe(0, [0.1, 0.2], 1)  # no decide() before it: kept out of the log, and counted
+    assert loaded.unlogged_observations == 1 and loaded.decision_log().sizes["step"] == 8
+    loaded.write_log(tmp_path / "agent-log.nc")
+    from bandits.decision_log import read_log
+
+    assert read_log(tmp_path / "agent-log.nc").sizes["step"] == 8
+    with pytest.raises(ValueError, match="logged no decision"):
+        Agent(3, 2, ["a", "b", "c"], compilation_cache=False).decision_log()
