@@ -153,8 +153,8 @@ def handle(args) -> int:
     for line in trouble_lines(ds):
         print(f"warning: {line}")
     if args.log is not None:
-        from evaluation.logs import logs_from_experiment, write_log
         from bandits.decision_log import log_file_name
+        from evaluation.logs import logs_from_experiment, write_log
 
         spec, _, config, instance = simulation.experiment
         logs = logs_from_experiment(instance, simulation.draws, simulation.results, simulation.preferences, simulation.targets)

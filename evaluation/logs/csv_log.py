@@ -23,8 +23,8 @@ exactly one chosen site; a missing or repeated cell is refused by name.
 import numpy as np
 import pandas as pd
 
-from bandits.preferences import target_preference
 from bandits.decision_log import make_log
+from bandits.preferences import target_preference
 
 REQUIRED = ("step", "site", "chosen", "outcome")
 

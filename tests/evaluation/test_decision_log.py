@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from bandits.decision_log import log_file_name
 from bandits.instance import synthetic_instance
 from bandits.policies import ActiveInference, EpsilonGreedy, ThompsonSampling
 from bandits.preferences import StationaryPreference
 from evaluation.logs import logs_from_experiment, make_log, read_log, write_log
 from evaluation.logs.csv_log import log_from_csv, log_to_csv
-from bandits.decision_log import log_file_name
 from evaluation.runner import ExperimentConfig, run_experiment
 
 
