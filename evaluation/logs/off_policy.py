@@ -187,7 +187,8 @@ def evaluate_policy(
     if unsupported > MAX_UNSUPPORTED:
         warnings.append(
             f"no support: the target puts {unsupported:.1%} of its mass on sites the behaviour chose with probability below "
-            f"{min_propensity:g}; IPS, SNIPS and DR cannot see what those choices would have given (the estimates are biased low there)"
+            f"{min_propensity:g}; IPS, SNIPS and DR see what those choices would have given only through a handful of rare "
+            "choices (none at a propensity of 0), so they tend to be low there"
         )
     if ess < MIN_ESS_SHARE * n:
         warnings.append(f"the weights' effective sample size is {ess:.0f} of {n} decisions: the importance-weighted estimates are noisy")

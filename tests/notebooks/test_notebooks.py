@@ -22,4 +22,4 @@ def test_each_notebook_is_paired_with_its_jupytext_source_and_stored_without_out
 
 
 def test_there_is_a_quickstart():
-    assert any(p.name == "01_quickstart.py" for p in NOTEBOOKS) and len(NOTEBOOKS) == 6
+    assert any(p.name == "01_quickstart.py" for p in NOTEBOOKS) and len(NOTEBOOKS) == 7
