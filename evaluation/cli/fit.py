@@ -20,7 +20,11 @@ def add_parser(sub) -> None:
     )
     fit.add_argument("log", help="a decision log (aif-cmab run --log, or aif-cmab log convert)")
     fit.add_argument("--prior", choices=("target", "dirichlet"), default="target", help="preference prior (default: target)")
-    fit.add_argument("--concentration", type=float, default=1.0, help="the Dirichlet prior's concentration (default: 1)")
+    fit.add_argument(
+        "--concentration",
+        default="1",
+        help="the Dirichlet prior's concentration: one number, or F comma-separated ones in the log's label order (default: 1)",
+    )
     fit.add_argument(
         "--runs", choices=("joint", "each"), default="joint", help="one operator for all runs (joint, default) or parameters per run (each)"
     )
@@ -40,6 +44,12 @@ def handle(args) -> int:
     for name in ("warmup", "samples", "chains"):
         check_count(getattr(args, name), f"--{name}")
     check_replay_arguments(args)
+    try:
+        args.concentration = [float(v) for v in str(args.concentration).split(",")]
+    except ValueError:
+        raise ValueError(f"--concentration must be numbers, got {args.concentration!r}") from None
+    if len(args.concentration) == 1:
+        args.concentration = args.concentration[0]
     check_output_path(args.out, what="--out", folder=True)
     from bandits.netcdf import write_netcdf
     from evaluation.logs import read_log

@@ -25,7 +25,8 @@ each period of a schedule). Two priors over a segment's preference:
   likelihood of segment s is ``logsumexp_j sum_{t in s} log softmax(-gamma A_t
   + gamma d Q_t(., j))[a_t] - log F``. The posterior probability of each
   target comes with the draws (``target_probs``).
-- ``"dirichlet"``: ``p_s ~ Dirichlet(concentration 1_F)``, any preference.
+- ``"dirichlet"``: ``p_s ~ Dirichlet(alpha)``, any preference; ``alpha`` is
+  ``concentration 1_F`` for a number, or a vector of F concentrations.
 
 ``runs="each"`` gives every run of the log its own parameters (one NUTS over
 their product, whose marginals are the runs' separate posteriors: how
@@ -109,17 +110,21 @@ def choice_model(offset, q, choice, segment, group, n_groups, *, prior="target",
         numpyro.factor("choices", jnp.sum(jax.nn.logsumexp(seg_ll, axis=-1) - jnp.log(n_labels)))
     else:
         with numpyro.plate("segment", n_segments):
-            pref = numpyro.sample("preference", dist.Dirichlet(jnp.full(n_labels, concentration)))
+            pref = numpyro.sample("preference", dist.Dirichlet(jnp.broadcast_to(jnp.asarray(concentration, q.dtype), (n_labels,))))
         log_pref = jnp.log(pref)[segment]  # (N, F)
         logits = -g * (offset - jnp.einsum("nkf,nf->nk", q, log_pref))
         numpyro.sample("choice", dist.Categorical(logits=logits), obs=choice)
 
 
-def check_fit_inputs(log: xr.Dataset, replay: Replay | None, model: str, prior: str, concentration: float) -> None:
+def check_fit_inputs(log: xr.Dataset, replay: Replay | None, model: str, prior: str, concentration) -> None:
     """Refuse, with one line, what the fit cannot use (``replay=None``: before the replay is made)."""
     if prior not in PREFERENCE_PRIORS:
         raise ValueError(f"unknown preference prior {prior!r}; choose one of {', '.join(PREFERENCE_PRIORS)}")
-    if not (np.isfinite(concentration) and concentration > 0):
+    alpha = np.asarray(concentration, dtype=float)
+    n_labels = log.sizes["outcome"]
+    if alpha.ndim > 1 or (alpha.ndim == 1 and alpha.shape[0] != n_labels):
+        raise ValueError(f"a Dirichlet concentration of shape {alpha.shape} for a log over {n_labels} labels: give one number or {n_labels}")
+    if not (np.all(np.isfinite(alpha)) and np.all(alpha > 0)):
         raise ValueError(f"the Dirichlet concentration must be positive and finite, got {concentration}")
     if get_model(model).binary:
         raise ValueError(f"model {model!r} sees only hit or miss of the logged target, so its EFE cannot tell one preference from another")
@@ -134,7 +139,7 @@ def fit_preferences(
     *,
     prior: str = "target",
     runs: str = "joint",
-    concentration: float = 1.0,
+    concentration=1.0,
     model: str = "softmax_arm",
     num_warmup: int = 500,
     num_samples: int = 500,
@@ -153,7 +158,7 @@ def fit_preferences(
         :func:`~evaluation.logs.replay.replay_log` of ``log`` (any approximation and back-end).
     prior : {"target", "dirichlet"}
     runs : {"joint", "each"}
-    concentration : float
+    concentration : float or sequence of F floats
         The Dirichlet prior's concentration (``prior="dirichlet"``).
     model : str
         The arm model the replay used (a binary model is refused).
@@ -184,7 +189,8 @@ def fit_preferences(
         chain_method="vectorized",
         progress_bar=progress,
     )
-    mcmc.run(jax.random.PRNGKey(seed), *args, prior=prior, concentration=concentration, extra_fields=("accept_prob",))
+    alpha = tuple(np.atleast_1d(np.asarray(concentration, float)).tolist())  # static for the jitted program
+    mcmc.run(jax.random.PRNGKey(seed), *args, prior=prior, concentration=alpha, extra_fields=("accept_prob",))
     group_name = "run" if runs == "each" else "group"
     dims = {"gamma": [group_name], "p_target": [group_name], "target_probs": ["segment", "outcome"], "preference": ["segment", "outcome"]}
     coords = {group_name: np.arange(n_groups), "segment": np.arange(len(group)), "outcome": list(log["outcome"].values)}
@@ -198,7 +204,7 @@ def fit_preferences(
         {
             "prior": prior,
             "runs": runs,
-            "concentration": float(concentration),
+            "concentration": list(alpha),
             "gamma_prior": f"LogNormal({GAMMA_PRIOR[0]:.4f}, {GAMMA_PRIOR[1]})",
             "segment_group": group.astype(np.int64).tolist(),
             "segment_logged_target": logged.astype(np.int64).tolist(),

@@ -52,6 +52,9 @@ def test_a_csv_log_converts_and_fits(tmp_path, capsys):
     assert "1 runs x 12 steps, 3 sites, 1 features" in capsys.readouterr().out
     assert main(["ope", str(log), "--policy", "egreedy", "--out", str(tmp_path / "ope")]) == 0
     assert "n/a" in capsys.readouterr().out  # no truth without a simulator
+    fit = tmp_path / "fit"
+    assert main(["fit", str(log), "--prior", "dirichlet", "--warmup", "100", "--samples", "100", "--out", str(fit), "--quiet"]) == 0
+    assert "most preferred label" in capsys.readouterr().out and (fit / "fit.nc").exists()
 
 
 @pytest.mark.parametrize(
@@ -61,6 +64,8 @@ def test_a_csv_log_converts_and_fits(tmp_path, capsys):
         (["fit", "{logs}/aif.nc", "--prior-var", "-1"], "--prior-var must be positive"),
         (["fit", "{logs}/aif.nc", "--model", "logistic_arm"], "cannot tell one preference"),
         (["fit", "{logs}/aif.nc", "--backend", "magic"], "unknown back-end"),
+        (["fit", "{logs}/aif.nc", "--prior", "dirichlet", "--concentration", "1,2,3"], "for a log over 14 labels"),
+        (["fit", "{logs}/aif.nc", "--prior", "dirichlet", "--concentration", "-1"], "must be positive and finite"),
         (["fit", "{folder}/r.nc"], "marked as a results file"),
         (["fit", "{folder}/missing.nc"], "no such decision log"),
         (["ope", "{logs}/ts.nc", "--policy", "aif"], "recorded no propensities"),
