@@ -180,8 +180,10 @@ class Agent:
             from inference.compilation_cache import enable_compilation_cache
 
             enable_compilation_cache()
-        self.label_names = tuple(label_names)
-        self.n_arms, self.n_features = int(n_arms), int(n_features)
+        self.label_names = tuple(str(n) for n in label_names)
+        if len(set(self.label_names)) != len(self.label_names) or len(self.label_names) < 2:
+            raise ValueError(f"label names must be at least two and unique, got {list(self.label_names)}")
+        self.n_arms, self.n_features = check_count(n_arms, "n_arms", minimum=2), check_count(n_features, "n_features")
         self.policy = make_policy(policy) if isinstance(policy, str) else policy
         self.policy_name = _policy_name(self.policy)
         if uses_truth(self.policy):
@@ -190,7 +192,7 @@ class Agent:
         if backend is None:
             backend = fallback_backend(self.model)
         self.backend_name = backend
-        self.capacity = int(capacity)
+        self.capacity = check_count(capacity, "capacity")
         self.horizon = check_count(self.capacity if horizon is None else horizon, "horizon")
         self.seed = check_seed(seed)
         self.bucket = check_count(bucket, "bucket")
@@ -209,6 +211,9 @@ class Agent:
             model_options=self.model_options,
             **self.backend_options,
         )
+        from inference.validation import check_memory
+
+        check_memory(2 * self._arms.state_bytes(), f"an Agent with capacity={self.capacity} ({backend})", hint="give a smaller capacity")
         self.counts = np.zeros(n_arms, dtype=np.int64)
         self.state = self._fit_histories(self._arms.init(self._key(INIT_STREAM)), 0)
         self.last_update_info: dict = {}
@@ -269,8 +274,8 @@ class Agent:
             if preference not in self.label_names:
                 raise ValueError(f"no label {preference!r}; labels are {', '.join(self.label_names)}")
             preference = self.label_names.index(preference)
-        if np.ndim(preference) == 0:
-            preference = target_preference(int(preference), self.n_outcomes)
+        if np.ndim(preference) == 0:  # a label index: an integer, never a float or a bool made one
+            preference = target_preference(check_index(preference, self.n_outcomes, "a preferred label index"), self.n_outcomes)
         self.preference = validate_preference(preference, self.n_outcomes)
 
     @with_precision
@@ -290,8 +295,17 @@ class Agent:
             step=jnp.asarray(int(self.counts.sum())),
             horizon=jnp.asarray(self.horizon),
         )
-        arm, self.last_info = self._select(key, view)
-        probs = np.asarray(self.last_info.action_probs, dtype=float)
+        arm, info = self._select(key, view)
+        probs = np.asarray(info.action_probs, dtype=float)
+        efe = np.asarray(info.efe, dtype=float)
+        computed = np.isfinite(probs).any() or has_action_probs(self.policy)
+        if (computed and not np.all(np.isfinite(probs))) or (np.isfinite(efe).any() and not np.all(np.isfinite(efe))):
+            scale = float(np.max(np.abs(np.asarray(contexts))))
+            raise ValueError(
+                f"the decision is not finite (EFE {np.round(efe, 4).tolist()}, choice probabilities {np.round(probs, 4).tolist()}); "
+                f"the contexts' largest magnitude is {scale:.3g}: check the contexts' scale and the agent's hyperparameters"
+            )
+        self.last_info = info
         propensity = probs if has_action_probs(self.policy) and np.all(np.isfinite(probs)) else None
         self._pending = {
             "contexts": np.asarray(contexts, dtype=float),
@@ -328,6 +342,11 @@ class Agent:
         coded = code_outcome(self.model, jnp.asarray(outcome), self.target)
         state, info = self._update(key, state, jnp.asarray(arm), context, coded)
         jax.block_until_ready(state)
+        if not all(np.all(np.isfinite(np.asarray(leaf))) for leaf in jax.tree.leaves(state) if jnp.issubdtype(leaf.dtype, jnp.floating)):
+            raise ValueError(
+                f"observing outcome {outcome} at arm {arm} would make its belief non-finite (the context's largest magnitude is "
+                f"{float(jnp.max(jnp.abs(context))):.3g}; the model's logits overflow); the agent is unchanged"
+            )
         # all checks passed and the update ran: only now does the agent change
         self.state = state
         self.last_update_info = {k: np.asarray(v) for k, v in info_dict(info).items()}

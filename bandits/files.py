@@ -11,11 +11,23 @@ gives (``0o666 & ~umask``), as ``open`` would, not the 0600 of a bare
 
 :func:`check_output_path` is the check-before-work half: it refuses a path
 that cannot be written before an experiment spends its time.
+
+What is replaced is always a regular file. An existing target that is a
+device (``/dev/null``), a FIFO, a socket or a folder is refused, before any
+work by :func:`check_output_path` and again by :func:`atomic_path`. A
+symbolic link is followed knowingly: the file it points to is replaced (in
+its own folder) and the link is kept; a dangling link or a link to anything
+but a regular file is refused. A write that fails for want of space or
+permission is one ``OSError`` naming the path and the reason, and the old
+file is kept.
 """
 
+import errno
 import json
 import os
+import shutil
 import signal
+import stat
 import tempfile
 import threading
 from contextlib import contextmanager
@@ -59,23 +71,84 @@ def _sigterm_raises():
         signal.signal(signal.SIGTERM, previous)
 
 
+def writable_target(path, what: str = "output file") -> Path:
+    """The regular file that a write to ``path`` replaces: ``path``, or the file its symbolic link points to.
+
+    Raises
+    ------
+    ValueError
+        For an existing target that is not a regular file (a device such as
+        ``/dev/null``, a FIFO, a socket, a folder), or a dangling link.
+    """
+    path = Path(path)
+    if path.is_symlink():
+        target = Path(os.path.realpath(path))
+        if not target.exists():
+            raise ValueError(f"{what} {path} is a symbolic link to {target}, which does not exist; remove the link or name a file")
+        path = target
+    if path.exists():
+        mode = os.stat(path).st_mode
+        if not stat.S_ISREG(mode):
+            kind = (
+                "a folder"
+                if stat.S_ISDIR(mode)
+                else "a device"
+                if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+                else "a FIFO"
+                if stat.S_ISFIFO(mode)
+                else "a socket"
+                if stat.S_ISSOCK(mode)
+                else "not a regular file"
+            )
+            raise ValueError(f"{what} {path} exists and is {kind}; aif-cmab replaces only regular files")
+    return path
+
+
+def _write_error(path: Path, err: BaseException) -> OSError | None:
+    """One line for a write that failed for want of space or permission (None for any other failure)."""
+    code = getattr(err, "errno", None)
+    try:
+        free = shutil.disk_usage(path.parent).free
+    except OSError:
+        free = None
+    if code in (errno.ENOSPC, errno.EDQUOT) or (isinstance(err, RuntimeError) and free is not None and free < 16 * 2**20):
+        return OSError(
+            f"cannot write {path}: no space left on the device ({free if free is not None else '?'} bytes free); the previous file is kept"
+        )
+    if code in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return OSError(f"cannot write {path}: {os.strerror(code)}; the previous file is kept")
+    return None
+
+
 @contextmanager
 def atomic_path(path):
     """Yield a temporary path beside ``path``; it is renamed onto ``path`` when the block ends without error.
 
-    The parent folder is created when missing. On any exception (Ctrl-C and
-    SIGTERM included) the temporary file is removed and ``path`` is left as it
-    was.
+    The parent folder is created when missing. ``path`` may be a symbolic link
+    to a regular file, which is replaced (the link stays); any other existing
+    non-regular target is refused (:func:`writable_target`). On any exception
+    (Ctrl-C and SIGTERM included) the temporary file is removed and ``path`` is
+    left as it was; a failure for want of space or permission becomes one
+    ``OSError`` naming the path.
     """
-    path = Path(path)
+    path = writable_target(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with _sigterm_raises():
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        except OSError as err:
+            raise (_write_error(path, err) or err) from None
         os.close(fd)
         try:
             os.chmod(tmp, 0o666 & ~_umask())
-            yield tmp
-            os.replace(tmp, path)
+            try:
+                yield tmp
+                os.replace(tmp, path)
+            except (OSError, RuntimeError) as err:
+                mapped = _write_error(path, err)
+                if mapped is None:
+                    raise
+                raise mapped from None
         finally:
             if os.path.exists(tmp):
                 os.remove(tmp)
@@ -137,6 +210,8 @@ def check_output_path(path, *, what: str = "output file", folder: bool = False) 
             raise ValueError(f"{what} {path} is a file, not a folder")
     elif path.is_dir():
         raise ValueError(f"{what} {path} is an existing folder; give a file name")
+    else:
+        path = writable_target(path, what)
     ancestor = path if folder else path.parent
     while not ancestor.exists():
         ancestor = ancestor.parent
@@ -144,4 +219,14 @@ def check_output_path(path, *, what: str = "output file", folder: bool = False) 
         raise ValueError(f"{what} {path}: {ancestor} is a file, not a folder")
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise ValueError(f"{what} {path}: the folder {ancestor} is not writable")
+    if ancestor == path.parent or folder:  # the folder exists: it must take a new file (a rename needs that)
+        probe = None
+        try:
+            fd, probe = tempfile.mkstemp(prefix=".aif-cmab-probe.", dir=ancestor)
+            os.close(fd)
+        except OSError as err:
+            raise ValueError(f"{what} {path}: the folder {ancestor} does not take a new file ({os.strerror(err.errno or 0)})") from None
+        finally:
+            if probe is not None:
+                os.remove(probe)
     return path

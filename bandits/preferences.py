@@ -41,12 +41,16 @@ def target_preference(target: int, n_outcomes: int, p_target: float = 0.8) -> np
     Raises
     ------
     ValueError
-        If ``target`` is not in ``0..F-1`` or ``p_target`` not in (0, 1).
+        If ``target`` is not an integer in ``0..F-1``, or ``p_target`` not in
+        (1/F, 1) (at or below 1/F the target would not be the most preferred label).
     """
-    if not 0 <= int(target) < n_outcomes:
-        raise ValueError(f"target label must be in 0..{n_outcomes - 1}, got {target}")
-    if not 0.0 < p_target < 1.0:
-        raise ValueError(f"p_target must be in (0, 1), got {p_target}")
+    if isinstance(target, (bool, np.bool_, float, np.floating)) or not 0 <= int(target) < n_outcomes:
+        raise ValueError(f"target label must be an integer in 0..{n_outcomes - 1}, got {target!r}")
+    if not 1.0 / n_outcomes < p_target < 1.0:
+        raise ValueError(
+            f"p_target must be in (1/F, 1) = ({1.0 / n_outcomes:.4g}, 1), got {p_target}: "
+            "at or below 1/F the target is not the most preferred label"
+        )
     p = np.full(n_outcomes, (1.0 - p_target) / (n_outcomes - 1))
     p[int(target)] = p_target
     return p

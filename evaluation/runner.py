@@ -32,11 +32,11 @@ from tqdm.auto import tqdm
 from bandits.environment import EnvironmentArrays, StepDraw, check_mode, draw_experiment
 from bandits.instance import BanditInstance
 from bandits.policies.base import PolicyInfo, decision_view
-from inference.arms import INIT_STREAM, ArmBeliefs, arm_beliefs
+from inference.arms import INIT_STREAM, ArmBeliefs, arm_beliefs, check_prior
 from inference.backends import batch_backends, check_backend, keeps_history
 from inference.backends.base import info_dict
 from inference.history import DEFAULT_BUCKET, fit_histories, history_length
-from inference.validation import check_count, check_seed
+from inference.validation import check_count, check_memory, check_seed
 from models import code_outcome, get_model, with_precision
 
 #: Options of a batch back-end's history that the runner reads (the back-end never sees them):
@@ -87,6 +87,7 @@ class ExperimentConfig:
         check_mode(self.mode)
         check_backend(self.backend)
         get_model(self.model)
+        check_prior(self.prior_mean, self.prior_var)
         self.history_options()
 
     def history_options(self) -> tuple[int | None, int | None]:
@@ -279,6 +280,20 @@ def simulate_policy(
     return PolicyResult(out.choice, out.outcome, out.reward, out.info, compile_s, total - compile_s, out.diagnostics)
 
 
+def experiment_bytes(config: ExperimentConfig, instance: BanditInstance, n_policies: int, arms: ArmBeliefs) -> int:
+    """About the memory of :func:`run_experiment`, from shapes alone: the shared draws, each policy's records, the beliefs.
+
+    Draws: contexts, psi, pixel and outcome per (run, step, arm); records: the
+    four ``PolicyInfo`` fields per arm and a few scalars per (run, step), kept
+    for every policy and copied once into the results; beliefs: every run's
+    state at full capacity, twice (the carry and its update).
+    """
+    cells = config.n_runs * config.n_steps
+    draws = cells * instance.n_arms * (8 * instance.n_features + 24)
+    records = cells * (32 * instance.n_arms + 64)
+    return int(draws + 2 * n_policies * records + 2 * arms.state_bytes(config.n_runs))
+
+
 @with_precision
 def run_experiment(
     instance: BanditInstance,
@@ -316,11 +331,16 @@ def run_experiment(
         )
     env = EnvironmentArrays.from_instance(instance)
     dtype = env.contexts.dtype
+    arms = config.make_arm_beliefs(instance.n_arms, instance.n_features, instance.n_outcomes, dtype)
+    check_memory(
+        experiment_bytes(config, instance, len(policies), arms),
+        f"an experiment of {config.n_runs} runs x {config.n_steps} steps ({len(policies)} polic{'y' if len(policies) == 1 else 'ies'})",
+        hint="ask for fewer runs or steps, or split the runs into sweep cells",
+    )
     key = jax.random.PRNGKey(config.seed)
     key_env, key_policy = jax.random.split(key)
     targets_j = jnp.asarray(targets, jnp.int32)
     draws = draw_experiment(key_env, env, targets_j, config.n_runs, config.mode)
-    arms = config.make_arm_beliefs(instance.n_arms, instance.n_features, instance.n_outcomes, dtype)
     _, bucket = config.history_options()
     prefs_j = jnp.asarray(preferences, dtype)
     results = {}

@@ -21,6 +21,7 @@ the state is one joint state whose history carries each row's arm.
   :class:`~inference.belief.LatentBelief` with the model's logits.
 """
 
+import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -78,6 +79,24 @@ class ArmBeliefs(NamedTuple):
             return False
         return int(sum(counts) if self.pooled else counts[arm]) >= self.capacity
 
+    def state_bytes(self, n_runs: int | None = None) -> int:
+        """Bytes of the state of every arm at full capacity (of ``n_runs`` such states), from its shapes: nothing is allocated."""
+        init = self.init if n_runs is None else jax.vmap(self.init)
+        keys = jax.random.PRNGKey(0) if n_runs is None else jax.ShapeDtypeStruct((n_runs, 2), jnp.uint32)
+        shapes = jax.eval_shape(init, keys)
+        return int(sum(math.prod(leaf.shape) * leaf.dtype.itemsize for leaf in jax.tree.leaves(shapes)))
+
+
+def check_prior(prior_mean, prior_var) -> None:
+    """Refuse a prior ``N(prior_mean, prior_var)`` that is not a distribution (NaN, infinite, a variance <= 0)."""
+    for name, value in (("prior_mean", prior_mean), ("prior_var", prior_var)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) and not hasattr(value, "__float__"):
+            raise ValueError(f"{name} must be a number, got {value!r}")
+    if not math.isfinite(float(prior_mean)):
+        raise ValueError(f"prior_mean must be finite, got {prior_mean}")
+    if not (math.isfinite(float(prior_var)) and float(prior_var) > 0):
+        raise ValueError(f"prior_var must be positive and finite, got {prior_var}")
+
 
 def arm_beliefs(
     backend: str,
@@ -119,9 +138,11 @@ def arm_beliefs(
     Raises
     ------
     ValueError
-        For an unknown back-end or model, a missing capacity, or the online
-        back-end with a model that has no online update.
+        For an unknown back-end or model, a missing capacity, the online
+        back-end with a model that has no online update, a prior mean that is
+        not finite or a prior variance that is not positive and finite.
     """
+    check_prior(prior_mean, prior_var)
     spec = backend_spec(
         backend,
         model=model,

@@ -79,3 +79,50 @@ def check_seed(value, name: str = "seed") -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value <= MAX_SEED:
         raise ValueError(f"{name} must be an integer in 0..2**63 - 1, got {value!r}")
     return int(value)
+
+
+#: An environment variable that caps the memory aif-cmab may plan to use, in bytes (for a shared machine, and for tests).
+MEMORY_LIMIT_ENV = "AIF_CMAB_MEMORY_LIMIT"
+
+
+def available_memory() -> int | None:
+    """Bytes this process may plan to use: ``$AIF_CMAB_MEMORY_LIMIT``, else the machine's available memory (None if unknown)."""
+    import os
+
+    limit = os.environ.get(MEMORY_LIMIT_ENV)
+    if limit:
+        try:
+            return int(float(limit))
+        except ValueError:
+            raise ValueError(f"${MEMORY_LIMIT_ENV} must be a number of bytes, got {limit!r}") from None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _gib(nbytes: float) -> str:
+    return f"{nbytes / 2**30:.3g} GiB" if nbytes >= 2**27 else f"{nbytes / 2**20:.3g} MiB"
+
+
+def check_memory(nbytes: float, what: str, *, hint: str = "") -> None:
+    """Refuse, before allocating, work whose arrays need more than 80 % of :func:`available_memory`.
+
+    Raises
+    ------
+    ValueError
+        With the estimate, the limit and ``hint`` (what to make smaller).
+    """
+    available = available_memory()
+    if available is not None and nbytes > 0.8 * available:
+        raise ValueError(
+            f"{what} needs about {_gib(nbytes)} of memory, more than the {_gib(0.8 * available)} it may use "
+            f"(80 % of the {_gib(available)} available{'; ' + hint if hint else ''})"
+        )

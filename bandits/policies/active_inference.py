@@ -45,8 +45,8 @@ class ActiveInference:
     def __post_init__(self):
         if self.method not in METHODS:
             raise ValueError(f"unknown EFE approximation {self.method!r}; choose one of {', '.join(METHODS)}")
-        if not self.gamma > 0:
-            raise ValueError(f"gamma must be positive, got {self.gamma}")
+        if not 0 < self.gamma < float("inf"):
+            raise ValueError(f"gamma must be positive and finite, got {self.gamma}")
         if self.n_samples <= 0:
             raise ValueError(f"n_samples must be positive, got {self.n_samples}")
         object.__setattr__(self, "integrals", get_integrals(self.method, **sample_count(self.method, self.n_samples)))

@@ -49,8 +49,8 @@ class BayesUCB:
     uses_belief = True
 
     def __post_init__(self):
-        if not self.c >= 0:
-            raise ValueError(f"bayes-ucb: c must be non-negative, got {self.c}")
+        if not 0 <= self.c < float("inf"):
+            raise ValueError(f"bayes-ucb: c must be non-negative and finite, got {self.c}")
         if int(self.n_samples) < 2:
             raise ValueError(f"bayes-ucb: n_samples must be at least 2, got {self.n_samples}")
 

@@ -23,8 +23,8 @@ class Boltzmann:
 
     def __post_init__(self):
         check_statistics("softmax", self.statistics)
-        if not self.tau > 0:
-            raise ValueError(f"tau must be positive, got {self.tau}")
+        if not 0 < self.tau < float("inf"):
+            raise ValueError(f"tau must be positive and finite, got {self.tau}")
 
     def select(self, key, view: DecisionView):
         """Sample an arm from ``softmax(mean / tau)`` of each arm's statistic (the ``statistics`` field)."""

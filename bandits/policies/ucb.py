@@ -36,8 +36,8 @@ class UCB:
 
     def __post_init__(self):
         check_statistics("ucb", self.statistics)
-        if not self.c >= 0:
-            raise ValueError(f"c must be non-negative, got {self.c}")
+        if not 0 <= self.c < float("inf"):
+            raise ValueError(f"c must be non-negative and finite, got {self.c}")
 
     def select(self, key, view: DecisionView):
         """Choose the arm of highest ``mean + c sqrt(log t / n)`` (an unvisited arm first)."""

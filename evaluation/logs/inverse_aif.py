@@ -123,7 +123,9 @@ def check_fit_inputs(log: xr.Dataset, replay: Replay | None, model: str, prior: 
     alpha = np.asarray(concentration, dtype=float)
     n_labels = log.sizes["outcome"]
     if alpha.ndim > 1 or (alpha.ndim == 1 and alpha.shape[0] != n_labels):
-        raise ValueError(f"a Dirichlet concentration of shape {alpha.shape} for a log over {n_labels} labels: give one number or {n_labels}")
+        raise ValueError(
+            f"a Dirichlet concentration of shape {alpha.shape} for a log over {n_labels} labels: give one number or {n_labels}"
+        )
     if not (np.all(np.isfinite(alpha)) and np.all(alpha > 0)):
         raise ValueError(f"the Dirichlet concentration must be positive and finite, got {concentration}")
     if get_model(model).binary:
