@@ -276,7 +276,15 @@ class Agent:
             preference = self.label_names.index(preference)
         if np.ndim(preference) == 0:  # a label index: an integer, never a float or a bool made one
             preference = target_preference(check_index(preference, self.n_outcomes, "a preferred label index"), self.n_outcomes)
-        self.preference = validate_preference(preference, self.n_outcomes)
+        preference = validate_preference(preference, self.n_outcomes)
+        old = getattr(self, "preference", None)
+        if self.model.binary and old is not None and self.counts.sum() > 0 and int(np.argmax(preference)) != self.target:
+            raise ValueError(
+                f"model {self.model.name!r} observes only hit or miss of the target, so its {int(self.counts.sum())} observations are "
+                f"evidence about {self.label_names[self.target]!r}, not {self.label_names[int(np.argmax(preference))]!r}; "
+                "build a new agent for the new target (or use a model over all labels, such as softmax_arm)"
+            )
+        self.preference = preference
 
     @with_precision
     def decide(self, key, contexts) -> int:

@@ -166,6 +166,14 @@ class AnalysisConfig:
             raise ValueError("the reference needs >= 2 chains for r_hat")
         if self.regret_runs < 0 or self.regret_steps < 1:
             raise ValueError("regret_runs must be >= 0 and regret_steps >= 1")
+        from evaluation.scenarios import get_scenario
+
+        horizon = get_scenario(self.scenario).n_steps
+        if max(self.state_steps) >= horizon:
+            raise ValueError(
+                f"state steps {', '.join(map(str, self.state_steps))} reach past the horizon of scenario {self.scenario!r} "
+                f"({horizon} steps: a state is taken after 1 .. {horizon - 1} decisions)"
+            )
 
 
 class States(NamedTuple):

@@ -1,0 +1,345 @@
+"""A robot's faults (issue: no silent result, no lost file): non-regular output targets, numerical health,
+sizes against the machine, no coercion, and a property-based fuzz of the Agent's decide/observe/save/load cycle.
+
+Every case ends in one of two ways: the call does what it says with finite results, or it raises one
+``ValueError`` (``OSError`` for a failing disk) naming the problem, with nothing changed or lost.
+"""
+
+import errno
+import os
+import socket
+
+import jax
+import numpy as np
+import pytest
+import xarray as xr
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from bandits.agent import Agent
+from bandits.files import check_output_path, save_figure, write_json, write_text
+from bandits.netcdf import write_netcdf
+from bandits.policies import UCB, ActiveInference, BayesUCB, Boltzmann
+from bandits.preferences import target_preference
+from evaluation.runner import ExperimentConfig
+
+LABELS = ["a", "b", "c"]
+
+
+def _writers(tmp_path):
+    """name -> function(path) that writes a file of each kind the project writes."""
+    import matplotlib.pyplot as plt
+
+    def figure(path):
+        fig = plt.figure()
+        try:
+            save_figure(fig, path)
+        finally:
+            plt.close(fig)
+
+    def agent(path):
+        Agent(3, 2, LABELS, compilation_cache=False).save(path)
+
+    return {
+        "text": lambda p: write_text(p, "x"),
+        "json": lambda p: write_json(p, {"a": 1}),
+        "netcdf": lambda p: write_netcdf(xr.Dataset({"v": ("i", [1.0])}), p),
+        "figure": figure,
+        "agent": agent,
+    }
+
+
+WRITERS = ["text", "json", "netcdf", "figure", "agent"]
+
+
+def _target(kind, tmp_path):
+    """A path of ``kind`` that no writer may replace."""
+    path = tmp_path / ("target-" + kind.replace("/", "_").replace(" ", "-"))
+    if kind == "link to /dev/null":
+        os.symlink("/dev/null", path)  # were it replaced, only the link would go, never /dev/null itself
+    elif kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "socket":
+        sock = socket.socket(socket.AF_UNIX)
+        sock.bind(str(path))
+        sock.close()
+    elif kind == "folder":
+        path.mkdir()
+    elif kind == "dangling link":
+        os.symlink(tmp_path / "nowhere", path)
+    return path
+
+
+@pytest.mark.parametrize("kind", ["link to /dev/null", "fifo", "socket", "folder", "dangling link"])
+@pytest.mark.parametrize("writer", WRITERS)
+def test_no_writer_replaces_what_is_not_a_regular_file(tmp_path, writer, kind):
+    path = _target(kind, tmp_path)
+    before = os.lstat(path)
+    with pytest.raises(ValueError, match="exists and is|symbolic link to|existing folder"):
+        _writers(tmp_path)[writer](path)
+    after = os.lstat(path)
+    assert (after.st_mode, after.st_ino) == (before.st_mode, before.st_ino)  # the very same thing is there
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+@pytest.mark.parametrize("kind", ["link to /dev/null", "fifo", "folder", "dangling link"])
+def test_the_check_before_work_refuses_them_too(tmp_path, kind):
+    with pytest.raises(ValueError, match="--out"):
+        check_output_path(_target(kind, tmp_path), what="--out")
+
+
+@pytest.mark.parametrize("writer", WRITERS)
+def test_a_symlink_to_a_file_is_followed_and_kept(tmp_path, writer):
+    real = tmp_path / "real"
+    real.write_text("old")
+    link = tmp_path / "link"
+    os.symlink(real, link)
+    _writers(tmp_path)[writer](link)
+    assert link.is_symlink() and os.path.realpath(link) == str(real) and real.read_bytes() != b"old"
+
+
+@pytest.mark.parametrize(
+    "code, message", [(errno.ENOSPC, "no space left"), (errno.EACCES, "Permission denied"), (errno.EROFS, "Read-only")]
+)
+@pytest.mark.parametrize("writer", WRITERS)
+def test_a_failing_disk_is_one_line_and_keeps_the_old_file(tmp_path, monkeypatch, writer, code, message):
+    path = tmp_path / "out"
+    path.write_bytes(b"old")
+    real_replace = os.replace
+
+    def failing(src, dst):
+        if str(dst) == str(path):
+            raise OSError(code, os.strerror(code))
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", failing)
+    with pytest.raises(OSError, match=message) as info:
+        _writers(tmp_path)[writer](path)
+    assert str(path) in str(info.value) and "previous file is kept" in str(info.value)
+    assert path.read_bytes() == b"old" and not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_a_folder_that_takes_no_new_file_is_refused_before_work(tmp_path, monkeypatch):
+    import tempfile
+
+    def refuse(*args, **kwargs):
+        raise OSError(errno.EDQUOT, os.strerror(errno.EDQUOT))
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(ValueError, match="does not take a new file"):
+        check_output_path(tmp_path / "r.nc", what="--out")
+
+
+# --- numerical health ---------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def agent_with_history():
+    agent = Agent(3, 2, LABELS, compilation_cache=False)
+    rng = np.random.default_rng(0)
+    for t in range(4):
+        x = rng.normal(size=(3, 2))
+        arm = agent.decide(jax.random.PRNGKey(t), x)
+        agent.observe(arm, x[arm], int(rng.integers(3)))
+    return agent
+
+
+def _snapshot(agent):
+    return [np.asarray(v).copy() for v in jax.tree.leaves(agent.state)] + [
+        agent.counts.copy(),
+        agent.reward_sums.copy(),
+        len(agent.decisions),
+    ]
+
+
+def _same(a, b):
+    return all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b))
+
+
+@pytest.mark.parametrize("scale", [1e2, 1e6, 3e7, 1e12, 1e300])
+def test_a_glitched_reading_is_refused_or_gives_a_finite_belief(agent_with_history, scale):
+    agent = agent_with_history
+    before = _snapshot(agent)
+    x = np.array([[0.3, -0.2], [1.0, 0.5], [-0.4, 0.8]]) * scale
+    try:
+        agent.observe(1, x[1], 2)
+    except ValueError as err:
+        assert "non-finite" in str(err) and "unchanged" in str(err)
+        assert _same(before, _snapshot(agent))
+        return
+    leaves = [np.asarray(v) for v in jax.tree.leaves(agent.state) if np.issubdtype(np.asarray(v).dtype, np.floating)]
+    assert all(np.all(np.isfinite(v)) for v in leaves)
+    # undo for the next case: a fresh agent would cost a compilation
+    agent.counts[1] -= 1
+
+
+@pytest.mark.parametrize("scale", [1e8, 1e300])
+def test_a_decision_on_overflowing_contexts_is_refused_never_arm_0(scale):
+    agent = Agent(3, 2, LABELS, compilation_cache=False)
+    x = np.array([[0.3, -0.2], [1.0, 0.5], [-0.4, 0.8]]) * scale
+    try:
+        arm = agent.decide(jax.random.PRNGKey(0), x)
+    except ValueError as err:
+        assert "not finite" in str(err) and "largest magnitude" in str(err)
+    else:
+        assert np.all(np.isfinite(np.asarray(agent.last_info.action_probs))) and 0 <= arm < 3
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: ActiveInference(gamma=float("inf")), "gamma must be positive and finite"),
+        (lambda: ActiveInference(gamma=float("nan")), "gamma must be positive and finite"),
+        (lambda: ActiveInference(gamma=0.0), "gamma must be positive"),
+        (lambda: ActiveInference(gamma=-3.0), "gamma must be positive"),
+        (lambda: Boltzmann(tau=float("inf")), "tau must be positive and finite"),
+        (lambda: Boltzmann(tau=float("nan")), "tau must be positive and finite"),
+        (lambda: UCB(c=float("inf")), "c must be non-negative and finite"),
+        (lambda: UCB(c=float("nan")), "c must be non-negative and finite"),
+        (lambda: BayesUCB(c=float("inf")), "c must be non-negative and finite"),
+        (lambda: Agent(3, 2, LABELS, prior_mean=float("nan"), compilation_cache=False), "prior_mean must be finite"),
+        (lambda: Agent(3, 2, LABELS, prior_mean=float("inf"), compilation_cache=False), "prior_mean must be finite"),
+        (lambda: Agent(3, 2, LABELS, prior_var=0.0, compilation_cache=False), "prior_var must be positive"),
+        (lambda: Agent(3, 2, LABELS, prior_var=-1.0, compilation_cache=False), "prior_var must be positive"),
+        (lambda: Agent(3, 2, LABELS, prior_var=float("inf"), compilation_cache=False), "prior_var must be positive and finite"),
+        (lambda: Agent(3, 2, LABELS, prior_var=True, compilation_cache=False), "prior_var must be a number"),
+        (lambda: ExperimentConfig(prior_mean=float("nan")), "prior_mean must be finite"),
+        (lambda: ExperimentConfig(prior_var=float("nan")), "prior_var must be positive"),
+        (lambda: ExperimentConfig(prior_var=0.0), "prior_var must be positive"),
+    ],
+)
+def test_hyperparameters_that_the_mathematics_cannot_use_are_refused(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+# --- sizes against the machine ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("backend", ["laplace-batch", "nuts"])
+def test_an_agent_too_large_for_the_machine_is_refused_with_its_estimate(backend):
+    with pytest.raises(ValueError, match=r"capacity=1000000000 .* needs about .* GiB of memory, more than"):
+        Agent(3, 2, LABELS, backend=backend, capacity=10**9, compilation_cache=False)
+
+
+def test_an_experiment_too_large_for_the_limit_is_refused_before_any_draw(monkeypatch):
+    from bandits.instance import synthetic_instance
+    from bandits.preferences import StationaryPreference
+    from evaluation.runner import run_experiment
+
+    instance = synthetic_instance(0, n_arms=3, n_features=2, n_outcomes=3, n_pixels=20)
+    preferences, targets = StationaryPreference(2, 3).table(10)
+    for runs, limit in ((10**9, None), (1000, "1e6")):
+        if limit:
+            monkeypatch.setenv("AIF_CMAB_MEMORY_LIMIT", limit)
+        with pytest.raises(ValueError, match=f"an experiment of {runs} runs x 10 steps .* needs about"):
+            run_experiment(instance, {"ucb": UCB()}, preferences, targets, ExperimentConfig(n_runs=runs, n_steps=10), progress=False)
+    monkeypatch.setenv("AIF_CMAB_MEMORY_LIMIT", "lots")
+    with pytest.raises(ValueError, match="AIF_CMAB_MEMORY_LIMIT must be a number"):
+        run_experiment(instance, {"ucb": UCB()}, preferences, targets, ExperimentConfig(n_runs=2, n_steps=10), progress=False)
+
+
+# --- no coercion --------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("preference", [3.7, 2.0, True, np.float64(1.0), -1, 3, "z", np.array(1.5)])
+def test_a_preferred_label_is_an_index_or_a_name_never_a_number_made_one(agent_with_history, preference):
+    before = agent_with_history.preference.copy()
+    with pytest.raises(ValueError, match="label"):
+        agent_with_history.set_preference(preference)
+    np.testing.assert_array_equal(agent_with_history.preference, before)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"capacity": 2.9}, "capacity must be a positive integer"),
+        ({"capacity": True}, "capacity must be a positive integer"),
+        ({"capacity": 0}, "capacity must be a positive integer"),
+        ({"n_arms": 2.5}, "n_arms must be"),
+        ({"n_arms": 1}, "n_arms must be"),
+        ({"n_features": 0}, "n_features must be"),
+        ({"label_names": ["a", "a", "b"]}, "label names must be at least two and unique"),
+        ({"label_names": ["only"]}, "label names must be at least two"),
+        ({"horizon": 10.5}, "horizon must be a positive integer"),
+        ({"bucket": 0}, "bucket must be a positive integer"),
+    ],
+)
+def test_agent_sizes_are_integers_and_names_unique(kwargs, message):
+    args = {"n_arms": 3, "n_features": 2, "label_names": LABELS, **kwargs}
+    with pytest.raises(ValueError, match=message):
+        Agent(args.pop("n_arms"), args.pop("n_features"), args.pop("label_names"), compilation_cache=False, **args)
+
+
+@pytest.mark.parametrize(
+    "target, n, p, message",
+    [
+        (0, 14, 0.05, "most preferred"),
+        (0, 4, 0.25, "most preferred"),
+        (2.0, 4, 0.8, "integer"),
+        (True, 4, 0.8, "integer"),
+        (4, 4, 0.8, "0..3"),
+    ],
+)
+def test_a_preference_whose_target_is_not_its_mode_is_refused(target, n, p, message):
+    with pytest.raises(ValueError, match=message):
+        target_preference(target, n, p)
+
+
+# --- the Agent's cycle under random glitches ----------------------------------------------------------------------
+
+glitch = st.sampled_from([1.0, 1.0, 1.0, 1e3, 3e7, 1e300, float("nan"), float("inf")])
+operation = st.one_of(
+    st.tuples(st.just("decide"), glitch, st.integers(0, 2**16)),
+    st.tuples(st.just("observe"), glitch, st.integers(-1, 3), st.one_of(st.integers(-1, 3), st.floats(0, 3))),
+    st.tuples(st.just("save")),
+)
+
+
+@pytest.fixture(scope="module")
+def fuzz_agent():
+    return Agent(3, 2, LABELS, compilation_cache=False)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(st.lists(operation, min_size=1, max_size=6))
+def test_the_agent_stays_finite_and_loadable_under_random_glitches(fuzz_agent, tmp_path_factory, ops):
+    """Invariant: after any call, the state is finite and a save loads back equal; a call that raises changes nothing."""
+    agent = fuzz_agent
+    folder = tmp_path_factory.mktemp("fuzz")
+    rng = np.random.default_rng(len(ops))
+    for op in ops:
+        before = _snapshot(agent)
+        try:
+            if op[0] == "decide":
+                agent.decide(jax.random.PRNGKey(op[2]), rng.normal(size=(3, 2)) * op[1])
+            elif op[0] == "observe":
+                agent.observe(op[2], rng.normal(size=2) * op[1], op[3])
+            else:
+                agent.save(folder / "agent.nc")
+                loaded = Agent.load(folder / "agent.nc")
+                assert _same(_snapshot(loaded), _snapshot(agent))
+        except ValueError:
+            assert _same(before, _snapshot(agent)), f"{op} raised but changed the agent"
+        leaves = [np.asarray(v) for v in jax.tree.leaves(agent.state) if np.issubdtype(np.asarray(v).dtype, np.floating)]
+        assert all(np.all(np.isfinite(v)) for v in leaves), f"{op} left a non-finite belief"
+
+
+def test_a_binary_agent_refuses_a_new_target_once_it_has_evidence():
+    agent = Agent(3, 2, LABELS, model="logistic_arm", backend="laplace-batch", preference="c", capacity=8, compilation_cache=False)
+    agent.set_preference("a")  # no evidence yet: any target
+    agent.observe(0, [0.1, 0.2], 0)
+    agent.set_preference(np.array([0.7, 0.2, 0.1]))  # the same target, another strength: fine
+    with pytest.raises(ValueError, match="observes only hit or miss of the target"):
+        agent.set_preference("b")
+    assert agent.target == 0
+
+
+def test_analysis_states_past_the_horizon_are_refused_before_work(tmp_path, capsys):
+    from evaluation.cli import main
+    from evaluation.efe_analysis import AnalysisConfig
+
+    with pytest.raises(ValueError, match="reach past the horizon of scenario 'dynamic' \\(150 steps"):
+        AnalysisConfig(state_steps=(5, 500))
+    assert main(["analyze-efe", "--quick", "--state-steps", "5,500", "--out", str(tmp_path / "efe")]) == 2
+    assert "past the horizon" in capsys.readouterr().err and not (tmp_path / "efe").exists()
