@@ -3,18 +3,18 @@
 One row per decision *and site* (long format), since the EFE of the sites
 not chosen needs their contexts too:
 
-=============  =========================================================
-column         meaning
-=============  =========================================================
-``run``        optional: the episode (default 0)
-``step``       the decision's index within its run (0, 1, ...)
-``site``       the site (an index 0..K-1, or a name)
-``chosen``     1 on the row of the site chosen at that step, else 0
-``outcome``    the label observed at the chosen site (an index or a name); empty elsewhere
-``propensity`` optional: the behaviour's probability of this site at this step
-``target``     optional: the label preferred at this step (or ``--target``)
-``x0`` ...     the context's features, in order (columns whose names start with ``x``)
-=============  =========================================================
+==============  =========================================================================
+column          meaning
+==============  =========================================================================
+``run``         optional: the episode (default 0)
+``step``        the decision's index within its run (0, 1, ...)
+``site``        the site (an index 0..K-1, or a name)
+``chosen``      1 on the row of the site chosen at that step, else 0
+``outcome``     the label observed at the chosen site (an index or a name); empty elsewhere
+``propensity``  optional: the behaviour's probability of this site at this step
+``target``      optional: the label preferred at this step (or ``--target``)
+``x0`` ...      the context's features, in order (columns whose names start with ``x``)
+==============  =========================================================================
 
 Every run must have every step from 0 and every site at each step, with
 exactly one chosen site; a missing or repeated cell is refused by name.
