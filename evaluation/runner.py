@@ -196,6 +196,31 @@ def make_step(policy, arms: ArmBeliefs, horizon: int):
     return step
 
 
+def check_decisions(info: PolicyInfo, policy, name: str, first_step: int = 0) -> None:
+    """Refuse a chunk of decisions (leading axes ``(run, step)``) that were not finite: never an argmax over NaN.
+
+    A decision is not finite when its EFE is partly non-finite, or when a policy
+    with exact choice probabilities (``has_action_probs``) gave non-finite ones.
+
+    Raises
+    ------
+    ValueError
+        Naming the policy, the first such run and step, and what to check.
+    """
+    from bandits.policies.base import has_action_probs
+
+    efe, probs = np.asarray(info.efe), np.asarray(info.action_probs)
+    bad = np.isfinite(efe).any(-1) & ~np.isfinite(efe).all(-1)
+    if has_action_probs(policy):
+        bad |= ~np.isfinite(probs).all(-1)
+    if bad.any():
+        run, step = (int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(
+            f"{name}: the decision of run {run} at step {first_step + step} is not finite (EFE {np.round(efe[run, step], 4).tolist()}, "
+            f"choice probabilities {np.round(probs[run, step], 4).tolist()}); check the prior, gamma and the contexts' scale"
+        )
+
+
 def initial_state_keys(key: jax.Array, n_runs: int) -> jax.Array:
     """The keys of each run's initial belief state: a stream apart from the steps' ``fold_in(run_key, t)``.
 
@@ -215,11 +240,18 @@ def simulate_policy(
     *,
     progress: tqdm | None = None,
     bucket: int | None = None,
+    name: str = "the policy",
 ) -> PolicyResult:
     """Run one policy over all runs and steps of ``draws`` (leading axes ``(run, step)``).
 
     ``bucket`` is the smallest history buffer of a batch back-end (see the
     module docstring); ``None`` keeps one buffer of ``arms.capacity`` rows.
+
+    Raises
+    ------
+    ValueError
+        After the first chunk in which a decision was not finite
+        (:func:`check_decisions`), naming ``name``, the run and the step.
     """
     n_runs, n_steps, n_arms = draws.outcomes.shape
     n_labels = preferences.shape[-1]
@@ -271,6 +303,7 @@ def simulate_policy(
             compiled[shape] = advance.lower(carry, *args).compile()
             compile_s += time.perf_counter() - tc
         carry, rec = compiled[shape](carry, *args)
+        check_decisions(rec.info, policy, name, start)
         records.append(rec)
         if progress is not None:
             jax.block_until_ready(rec.choice)
@@ -350,5 +383,5 @@ def run_experiment(
             bar.set_postfix_str(name)
             # Each policy has its own key stream (fixed by its name); the environment draws are shared.
             key_name = jax.random.fold_in(key_policy, zlib.crc32(name.encode()))
-            results[name] = simulate_policy(policy, arms, draws, prefs_j, targets_j, key_name, progress=bar, bucket=bucket)
+            results[name] = simulate_policy(policy, arms, draws, prefs_j, targets_j, key_name, progress=bar, bucket=bucket, name=name)
     return draws, results

@@ -12,10 +12,14 @@ Spec (TOML)
 Cells
     Each cell is one task: one policy on one scenario with one set of
     settings. It writes ``cell-<hash>.nc`` atomically (temporary name, then
-    rename), the hash being SHA-256 of the cell's canonical JSON
-    configuration. A cell whose file opens and carries its own configuration
-    is complete and skipped, so re-running a sweep resumes it; an unreadable
-    or foreign file is recomputed. A cell that raises is retried ``retries``
+    rename), the hash being SHA-256 of the cell's *identity*: its canonical
+    JSON configuration together with the content it runs on (a digest of the
+    resolved scenario, of the instance file when it is one, and the package
+    version; :func:`cell_identity`). A cell whose file opens and carries its
+    own identity is complete and skipped, so re-running a sweep resumes it;
+    an edited scenario or instance file, or another aif-cmab, makes new
+    cells (its folder is then another sweep's); an unreadable or foreign
+    file is recomputed. A cell that raises is retried ``retries``
     times, then recorded as ``failed-<hash>.json`` with its error, and the
     others go on. The folder's ``sweep.json`` names the sweep; a folder of
     another sweep is refused.
@@ -144,9 +148,38 @@ def cell_config(cell: dict) -> dict:
     return {k: v for k, v in cell.items() if not k.startswith("_")}
 
 
+def _file_digest(path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(2**20), b""):
+            digest.update(block)
+    return digest.hexdigest()[:16]
+
+
+def cell_identity(cell: dict) -> dict:
+    """The configuration of ``cell`` and the content it runs on: what a finished cell file must match.
+
+    ``content`` holds SHA-256 digests (16 hex digits) of the resolved
+    scenario (its every field, wherever it came from: a packaged name, a
+    folder in ``$AIF_CMAB_SCENARIOS`` or a file), of the instance file when
+    the cell names one, and the aif-cmab version.
+    """
+    from importlib import metadata
+
+    from evaluation.scenarios import get_scenario
+
+    config = cell_config(cell)
+    scenario = get_scenario(config.get("scenario", "stationary"))
+    content = {"scenario": hashlib.sha256(repr(scenario).encode()).hexdigest()[:16], "aif_cmab": metadata.version("aif-cmab")}
+    instance = str(config.get("instance", "cuprite"))
+    if instance not in ("cuprite", "gaussian"):
+        content["instance"] = _file_digest(instance)
+    return {**config, "content": content}
+
+
 def cell_hash(cell: dict) -> str:
-    """16 hex digits of SHA-256 over the canonical JSON of the configuration."""
-    return hashlib.sha256(json.dumps(cell_config(cell), sort_keys=True).encode()).hexdigest()[:16]
+    """16 hex digits of SHA-256 over the canonical JSON of the cell's identity (:func:`cell_identity`)."""
+    return hashlib.sha256(json.dumps(cell_identity(cell), sort_keys=True).encode()).hexdigest()[:16]
 
 
 def cell_path(out_dir, cell: dict) -> Path:
@@ -160,7 +193,7 @@ def is_complete(path: Path, cell: dict) -> bool:
         return False
     try:
         with xr.open_dataset(path, engine="netcdf4") as ds:
-            return json.loads(ds.attrs.get(CELL_ATTR, "null")) == cell_config(cell)
+            return json.loads(ds.attrs.get(CELL_ATTR, "null")) == cell_identity(cell)
     except Exception:  # a truncated or foreign file is recomputed
         return False
 
@@ -191,7 +224,7 @@ def run_cell(cell: dict, out_dir: str) -> str:
     )
     swept = {k: config[k] for k in cell.get("_swept", []) if k != "policy"}
     ds = ds.expand_dims({k: [v] for k, v in swept.items()})
-    ds.attrs[CELL_ATTR] = json.dumps(config, sort_keys=True)
+    ds.attrs[CELL_ATTR] = json.dumps(cell_identity(cell), sort_keys=True)
     ds.attrs["sweep_block"] = int(cell.get("_block", 0))
     return str(write_netcdf(ds, cell_path(out_dir, cell)))
 
@@ -202,7 +235,10 @@ def _claim_folder(out_dir: Path, spec: dict) -> None:
     if manifest.exists():
         old = json.loads(manifest.read_text())
         if old.get("cells") != ident["cells"]:
-            raise ValueError(f"{out_dir} holds files of another sweep ({old.get('name')!r}); choose an empty folder")
+            raise ValueError(
+                f"{out_dir} holds files of another sweep ({old.get('name')!r}), or of this one before its scenario, instance "
+                "file or aif-cmab version changed; choose an empty folder"
+            )
     else:
         stray = [p.name for p in out_dir.glob("cell-*.nc")]
         if stray:
@@ -291,7 +327,11 @@ def _run_on_dask(todo, out_dir, retries, workers, scheduler, timeout, bar, summa
 
 
 def combine(out_dir) -> xr.DataTree:
-    """All complete cells as a DataTree: one group per grid block, a dimension per swept parameter.
+    """All complete cells of the folder's sweep as a DataTree: one group per grid block, a dimension per swept parameter.
+
+    Only the cells that the folder's ``sweep.json`` lists are read; any other
+    ``cell-*.nc`` (a foreign or stale file) is left out and named in the
+    tree's ``skipped_files`` attribute.
 
     Within a block the cells form a Cartesian grid, so each group is one
     Dataset with dims ``(<swept parameters>, run, step, arm, outcome)``.
@@ -302,8 +342,12 @@ def combine(out_dir) -> xr.DataTree:
     manifest = out_dir / "sweep.json"
     if not manifest.exists():
         raise ValueError(f"{out_dir} is not a sweep folder (no sweep.json)")
-    groups = {}
+    listed = set(json.loads(manifest.read_text()).get("cells", []))
+    groups, skipped = {}, []
     for path in sorted(out_dir.glob("cell-*.nc")):
+        if path.stem.removeprefix("cell-") not in listed:
+            skipped.append(path.name)
+            continue
         with xr.open_dataset(path, engine="netcdf4") as ds:
             groups.setdefault(int(ds.attrs.get("sweep_block", 0)), []).append(ds.load())
     if not groups:
@@ -312,4 +356,6 @@ def combine(out_dir) -> xr.DataTree:
     for block, items in sorted(groups.items()):
         combined = xr.combine_by_coords(items, combine_attrs="drop_conflicts", join="outer")
         tree[f"block{block}"] = combined
-    return xr.DataTree.from_dict(tree)
+    out = xr.DataTree.from_dict(tree)
+    out.attrs["skipped_files"] = ", ".join(skipped)
+    return out

@@ -21,5 +21,7 @@ def handle(args) -> int:
     write_netcdf(tree, out)
     for node in tree.children.values():
         print(f"{node.name}: " + ", ".join(f"{d} {n}" for d, n in node.dataset.sizes.items()))
+    if tree.attrs.get("skipped_files"):
+        print(f"skipped (not cells of this sweep): {tree.attrs['skipped_files']}")
     print(f"wrote {out}")
     return 0

@@ -343,3 +343,55 @@ def test_analysis_states_past_the_horizon_are_refused_before_work(tmp_path, caps
         AnalysisConfig(state_steps=(5, 500))
     assert main(["analyze-efe", "--quick", "--state-steps", "5,500", "--out", str(tmp_path / "efe")]) == 2
     assert "past the horizon" in capsys.readouterr().err and not (tmp_path / "efe").exists()
+
+
+def test_the_runner_refuses_a_decision_that_is_not_finite_never_an_argmax_over_nan():
+    from bandits.instance import synthetic_instance
+    from bandits.preferences import StationaryPreference
+    from evaluation.runner import run_experiment
+
+    instance = synthetic_instance(0, n_arms=3, n_features=2, n_outcomes=3, n_pixels=20)
+    preferences, targets = StationaryPreference(2, 3).table(10)
+    config = ExperimentConfig(n_runs=2, n_steps=10, prior_var=1e300)  # finite, but its EFE overflows
+    with pytest.raises(ValueError, match=r"aif: the decision of run 0 at step 0 is not finite"):
+        run_experiment(instance, {"aif": ActiveInference()}, preferences, targets, config, progress=False)
+
+
+# --- sweeps keyed by content --------------------------------------------------------------------------------------
+
+SWEEP = """
+name = "content"
+retries = 0
+[base]
+instance = "gaussian"
+n_runs = 2
+n_steps = 4
+scenario = "{scenario}"
+[[grid]]
+policy = ["egreedy"]
+epsilon = [0.1]
+"""
+
+
+def test_an_edited_scenario_is_not_reported_complete_and_combine_takes_only_its_sweep(tmp_path):
+    from evaluation.sweep import cell_identity, combine, expand, load_spec, run_sweep
+    from helpers import ROOT
+
+    packaged = ROOT / "evaluation" / "scenario_files" / "stationary.toml"
+    scenario = tmp_path / "mine.toml"
+    scenario.write_text(packaged.read_text())
+    spec_path = tmp_path / "spec.toml"
+    spec_path.write_text(SWEEP.format(scenario=scenario))
+    spec = load_spec(spec_path)
+    out = tmp_path / "out"
+    assert len(run_sweep(spec, out, progress=False)["done"]) == 1
+    identity = cell_identity(expand(spec)[0])
+    assert set(identity["content"]) == {"scenario", "aif_cmab"}
+    scenario.write_text(packaged.read_text().replace("p_target = 0.8", "p_target = 0.6"))
+    assert cell_identity(expand(spec)[0])["content"]["scenario"] != identity["content"]["scenario"]
+    with pytest.raises(ValueError, match="before its scenario, instance file or aif-cmab version changed"):
+        run_sweep(spec, out, progress=False)
+    foreign = out / "cell-0123456789abcdef.nc"
+    foreign.write_bytes(next(out.glob("cell-*.nc")).read_bytes())
+    tree = combine(out)
+    assert tree.attrs["skipped_files"] == foreign.name and len(tree.children) == 1
