@@ -57,6 +57,42 @@ def _as_array(value, dtype, name: str):
         raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
 
 
+def _check_state_invariants(agent, ds: xr.Dataset, path) -> None:
+    """Refuse an agent file inconsistent with itself: counts against the label counts, rewards and the history; the
+    history against its buffer and the capacity; outcomes in range; covariances symmetric positive definite."""
+    counts = ds["counts"].values
+    if "label_counts" in ds and not np.array_equal(ds["label_counts"].values.sum(-1), counts):
+        raise ValueError(f"{path}: label_counts sum to {ds['label_counts'].values.sum(-1).tolist()} per arm, counts are {counts.tolist()}")
+    if np.any(ds["reward_sums"].values > counts + 1e-9):
+        raise ValueError(f"{path}: reward_sums {ds['reward_sums'].values.tolist()} exceed the counts {counts.tolist()}")
+    state = agent.state
+    history = getattr(state, "history", None)
+    if history is not None:
+        mask, count = np.asarray(history.mask), np.asarray(history.count)
+        rows = mask.shape[-1]
+        if rows > agent.capacity:
+            raise ValueError(f"{path}: the history buffer has {rows} rows, more than the capacity {agent.capacity}")
+        if np.any(count > rows) or not np.array_equal(mask.sum(-1), count):
+            raise ValueError(
+                f"{path}: the history's count {count.tolist()} disagrees with its mask ({mask.sum(-1).tolist()} rows held of {rows})"
+            )
+        expected = counts.sum() if agent._arms.pooled else counts
+        if not np.array_equal(count, expected):
+            raise ValueError(f"{path}: the history holds {count.tolist()} observations, the counts say {np.asarray(expected).tolist()}")
+        outcomes = np.asarray(history.outcomes)[mask]
+        if outcomes.size and (outcomes.min() < 0 or outcomes.max() >= agent._arms.n_outcomes):
+            raise ValueError(f"{path}: the history's outcomes must be in 0..{agent._arms.n_outcomes - 1}")
+    cov = getattr(state, "cov", None)
+    if cov is not None:
+        cov = np.asarray(cov)
+        if not np.allclose(cov, np.swapaxes(cov, -1, -2), rtol=1e-10, atol=1e-12):
+            raise ValueError(f"{path}: state.cov is not symmetric")
+        try:
+            np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError:
+            raise ValueError(f"{path}: state.cov is not positive definite") from None
+
+
 def _read_decisions(ds: xr.Dataset, agent, path) -> list[dict]:
     """The decision log saved in an agent file, checked as a log (:func:`bandits.decision_log.make_log`)."""
     from bandits.decision_log import make_log
@@ -562,6 +598,8 @@ class Agent:
                 raise ValueError(f"{path}: state variable {name} has shape {value.shape}, expected {leaf.ndim} axes like {leaf.shape}")
             if np.issubdtype(value.dtype, np.floating) and not np.all(np.isfinite(value)):
                 raise ValueError(f"{path}: state variable {name} holds NaN or infinite values")
+            if leaf.dtype == bool and not np.all(np.isin(value, (0, 1))):
+                raise ValueError(f"{path}: state variable {name} is a mask and must hold 0 or 1")
             loaded.append(value.astype(leaf.dtype))
         k, f = agent.n_arms, agent.n_outcomes
         arrays = {"counts": (k,), "reward_sums": (k,), "label_counts": (k, f)}
@@ -574,6 +612,7 @@ class Agent:
             raise ValueError(f"{path}: counts must be integers")
         with computing_in(agent.precision):
             agent.state = jax.tree.unflatten(treedef, [jnp.asarray(v) for v in loaded])
+        _check_state_invariants(agent, ds, path)
         agent.counts = ds["counts"].values.astype(np.int64)
         agent.reward_sums = ds["reward_sums"].values.astype(float)
         if "label_counts" in ds:

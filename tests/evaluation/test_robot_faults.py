@@ -395,3 +395,62 @@ def test_an_edited_scenario_is_not_reported_complete_and_combine_takes_only_its_
     foreign.write_bytes(next(out.glob("cell-*.nc")).read_bytes())
     tree = combine(out)
     assert tree.attrs["skipped_files"] == foreign.name and len(tree.children) == 1
+
+
+# --- files checked against their own invariants -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def saved_agents(tmp_path_factory):
+    """A laplace and a laplace-batch agent, each after three observations (arms 0, 1, 1), saved."""
+    folder = tmp_path_factory.mktemp("agents")
+    out = {}
+    for backend in ("laplace", "laplace-batch"):
+        agent = Agent(3, 2, LABELS, backend=backend, capacity=8, compilation_cache=False)
+        for arm, outcome in ((0, 2), (1, 0), (1, 2)):
+            agent.observe(arm, [0.1 * arm, -0.3], outcome)
+        path = folder / f"{backend}.nc"
+        agent.save(path)
+        out[backend] = path
+    return out
+
+
+def _mutate_cov(ds, how):
+    cov = ds["state.cov"].values.copy()
+    if how == "asymmetric":
+        cov[0, 0, 1] += 0.5
+    else:
+        cov = -cov
+    return ds.assign({"state.cov": (ds["state.cov"].dims, cov)})
+
+
+def _set(ds, name, index, value):
+    arr = ds[name].values.copy()
+    arr[index] = value
+    return ds.assign({name: (ds[name].dims, arr)})
+
+
+@pytest.mark.parametrize(
+    "backend, edit, message",
+    [
+        ("laplace", lambda ds: _set(ds, "counts", 0, 2), "label_counts sum to"),
+        ("laplace", lambda ds: _set(ds, "label_counts", (0, 1), 1), "label_counts sum to"),
+        ("laplace", lambda ds: _set(ds, "reward_sums", 2, 1.0), "exceed the counts"),
+        ("laplace", lambda ds: _mutate_cov(ds, "asymmetric"), "not symmetric"),
+        ("laplace", lambda ds: _mutate_cov(ds, "negated"), "not positive definite"),
+        ("laplace-batch", lambda ds: _set(ds, "state.history.count", 1, 5), "disagrees with its mask"),
+        ("laplace-batch", lambda ds: _set(ds, "state.history.count", 1, 99), "disagrees with its mask"),
+        ("laplace-batch", lambda ds: _set(_set(ds, "state.history.mask", (2, 0), 1), "state.history.count", 2, 1), "the counts say"),
+        ("laplace-batch", lambda ds: _set(ds, "state.history.mask", (0, 0), 3), "must hold 0 or 1"),
+        ("laplace-batch", lambda ds: _set(ds, "state.history.outcomes", (0, 0), 7), "outcomes must be in 0..2"),
+        ("laplace-batch", lambda ds: _set(ds, "state.history.outcomes", (0, 0), -1), "outcomes must be in 0..2"),
+        ("laplace", lambda ds: ds.assign_coords(outcome=["a", "a", "c"]), "label names must be at least two and unique"),
+    ],
+)
+def test_an_agent_file_inconsistent_with_itself_is_refused(saved_agents, tmp_path, backend, edit, message):
+    ds = xr.load_dataset(saved_agents[backend])
+    edited = tmp_path / "edited.nc"
+    edit(ds).to_netcdf(edited, engine="netcdf4")
+    with pytest.raises(ValueError, match=message):
+        Agent.load(edited)
+    assert Agent.load(saved_agents[backend]).counts.tolist() == [1, 2, 0]  # the untouched file still loads
