@@ -27,6 +27,13 @@ information-theoretic rivals on the same beliefs, are ranked beside them.
 A claim that fails is reported as failing, with the numbers that explain it:
 how likely the target is at the sites, and the regret of choosing sites at
 random (what a policy that learns nothing would get).
+
+A claim is judged only on evidence that can support a verdict
+(:func:`evidence_problem`): at least :data:`MIN_RUNS` runs and
+:data:`MIN_STEPS` steps, the policies it compares present, one target
+throughout for the stationary claims and at least one switch of target for
+the dynamic one (so a copy of the stationary results given as the dynamic
+ones is not judged). Otherwise the verdict is "not judged", with the reason.
 """
 
 import json
@@ -50,6 +57,10 @@ from evaluation.plots import plot_cumulative_regret
 from evaluation.results import REGRETS, final_regret_table, open_results, trouble_lines
 
 PAPER_STUCK_SHARE = 0.35
+#: The fewest runs on which a claim is judged (a paired standard error over fewer is not worth a verdict).
+MIN_RUNS = 10
+#: The fewest steps on which a claim is judged.
+MIN_STEPS = 10
 #: The headline regret (the paper's).
 HEADLINE = "realized_regret"
 #: The learning policies the paper compares; its claims are judged among these.
@@ -219,17 +230,56 @@ def _stuck_claim(ds) -> dict:
     }
 
 
+def evidence_problem(ds: xr.Dataset, kind: str, policies=PAPER_POLICIES) -> str | None:
+    """Why ``ds`` cannot support a verdict on a ``kind`` ("stationary" or "dynamic") claim, or None when it can."""
+    n_runs, n_steps = ds.sizes["run"], ds.sizes["step"]
+    if n_runs < MIN_RUNS:
+        return f"{n_runs} runs, fewer than the {MIN_RUNS} a paired comparison needs"
+    if n_steps < MIN_STEPS:
+        return f"{n_steps} steps, fewer than {MIN_STEPS}"
+    missing = [p for p in policies if p not in ds["policy"].values]
+    if missing:
+        return f"the results have no {', '.join(missing)}"
+    switches = int(np.sum(ds["target"].values[1:] != ds["target"].values[:-1]))
+    if kind == "stationary" and switches:
+        return f"the target changes {switches} times in these results: they are not a stationary experiment"
+    if kind == "dynamic" and not switches:
+        return "the target never changes in these results (a run shorter than one period, or stationary results)"
+    return None
+
+
+def _not_judged(claim: str, reason: str) -> dict:
+    return {"claim": claim, "measured": "-", "verdict": "not judged", "why": f"Not judged: {reason}."}
+
+
 def claims(stationary: xr.Dataset, dynamic: xr.Dataset) -> list[dict]:
     """The paper's three claims with our numbers and a verdict (rules in the module docstring).
 
     The dynamic claim is judged against each variant of the classic
     baselines present in ``dynamic`` (target statistics always; running
-    statistics when the ``(running)`` variants were run).
+    statistics when the ``(running)`` variants were run). A claim whose
+    results cannot support a verdict (:func:`evidence_problem`) is "not judged".
     """
-    out = [_stationary_claim(stationary), _dynamic_claim(dynamic, "target")]
-    if any(str(p).endswith("(running)") for p in dynamic["policy"].values):
-        out.append(_dynamic_claim(dynamic, "running"))
-    out.append(_stuck_claim(stationary))
+    stationary_problem = evidence_problem(stationary, "stationary")
+    dynamic_problem = evidence_problem(dynamic, "dynamic", ("aif",))
+    out = [
+        _not_judged("AIF and softmax do best with a stationary preference", stationary_problem)
+        if stationary_problem
+        else _stationary_claim(stationary)
+    ]
+    variants = ["target"] + (["running"] if any(str(p).endswith("(running)") for p in dynamic["policy"].values) else [])
+    for statistics in variants:
+        label = (
+            "classic baselines on the running mean of rewards"
+            if statistics == "running"
+            else "classic baselines on the current target's statistics"
+        )
+        if dynamic_problem:
+            out.append(_not_judged(f"AIF does best with a dynamic preference ({label})", dynamic_problem))
+        else:
+            out.append(_dynamic_claim(dynamic, statistics))
+    stuck = "About 35 % of stationary runs get stuck in a local minimum or keep exploring"
+    out.append(_not_judged(stuck, stationary_problem) if stationary_problem else _stuck_claim(stationary))
     return out
 
 
@@ -383,9 +433,27 @@ CAPTIONS = {
 }
 
 
-def _trials_section(trials_path) -> list[str]:
-    with xr.open_dataset(trials_path) as trials:
-        trials = trials.load()
+def read_trials(trials_path) -> xr.Dataset:
+    """The initial trials file, refused by name when it is not one (before any figure is written).
+
+    Raises
+    ------
+    ValueError
+        For an unreadable file or one without the trials' variables.
+    """
+    from bandits.netcdf import open_netcdf
+
+    trials = open_netcdf(trials_path, "trials file", hint="write it with 'aif-cmab trials'")
+    missing = [v for v in ("mean", "se", "policy", "is_paper") if v not in trials] + [
+        d for d in ("setting", "scenario") if d not in trials.dims
+    ]
+    if missing or "n_runs" not in trials.attrs:
+        lacking = ", ".join(missing or ["n_runs attribute"])
+        raise ValueError(f"{trials_path} is not an initial-trials file (no {lacking}); write it with 'aif-cmab trials'")
+    return trials
+
+
+def _trials_section(trials) -> list[str]:
     regret = trials.attrs.get("regret", "cumulative_regret")
     lines = [
         "## Initial trials",
@@ -423,12 +491,13 @@ def write_report(results_dir, out=None, *, instance_ds=None, instance_figures: s
     results_dir = Path(results_dir)
     out = results_dir / "REPORT.md" if out is None else Path(out)
     data = read_report_results(results_dir)
+    trials_path = results_dir / "trials.nc"
+    trials = read_trials(trials_path) if trials_path.exists() else None
     recorded = check_same_instance(data, instance_ds)
     lines = _header(data, instance_ds, recorded) + _regret_section(data) + _trouble_section(data) + _claims_section(data)
     lines += _figures_section(data, results_dir / "figures", out, instance_figures)
-    trials_path = results_dir / "trials.nc"
-    if trials_path.exists():
-        lines += _trials_section(trials_path)
+    if trials is not None:
+        lines += _trials_section(trials)
     return write_text(out, "\n".join(lines) + "\n")
 
 

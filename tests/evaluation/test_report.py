@@ -113,3 +113,38 @@ def test_report_on_a_small_experiment(tmp_path):
     ):
         assert (tmp_path / "figures" / f"{png}.png").read_bytes()[:4] == b"\x89PNG"
         assert f"(figures/{png}.png)" in text
+
+
+@pytest.mark.parametrize(
+    "make, which, reason",
+    [
+        (
+            lambda: (_fake([5.0, 9.0, 9.5, 8.0, 6.0, 0], n_runs=3), _fake([5.0, 9.0, 9.5, 8.0, 6.0, 0], targets=("kaolinite", "mica"))),
+            0,
+            "3 runs",
+        ),
+        (
+            lambda: (_fake([5.0, 9.0, 9.5, 8.0, 6.0, 0], n_steps=5), _fake([5.0, 9.0, 9.5, 8.0, 6.0, 0], targets=("kaolinite", "mica"))),
+            0,
+            "5 steps",
+        ),
+        (lambda: (_fake([5.0, 9.0, 9.5, 8.0, 6.0, 0]), _fake([5.0, 9.0, 9.5, 8.0, 6.0, 0])), 1, "the target never changes"),
+        (lambda: (_fake([5.0, 9.0, 9.5, 8.0, 6.0, 0], targets=("kaolinite", "mica")),) * 2, 0, "not a stationary experiment"),
+    ],
+)
+def test_a_claim_without_the_evidence_for_a_verdict_is_not_judged(make, which, reason):
+    """3 runs, 5 steps, a 'dynamic' file whose target never changes (a copy of stationary results), a switching 'stationary' one."""
+    stationary, dynamic = make()
+    found = claims(stationary, dynamic)
+    assert found[which]["verdict"] == "not judged" and reason in found[which]["why"]
+    if which == 0:
+        assert found[-1]["verdict"] == "not judged"  # the stuck claim is about the stationary runs too
+
+
+def test_a_foreign_trials_file_is_refused_before_any_figure(tmp_path):
+    from evaluation.report import read_trials
+
+    path = tmp_path / "trials.nc"
+    xr.Dataset({"x": ("a", [1.0])}).to_netcdf(path)
+    with pytest.raises(ValueError, match="is not an initial-trials file"):
+        read_trials(path)
