@@ -304,7 +304,16 @@ def scenario_path(name) -> Path:
     known = available_scenarios()
     if name not in known:
         raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(known)} or give a .toml file")
+    packaged = _scenario_dirs()[-1] / f"{name}.toml"
+    if packaged.exists() and known[name] != packaged and known[name] not in _ANNOUNCED:
+        import warnings
+
+        _ANNOUNCED.add(known[name])
+        warnings.warn(f"scenario {name!r} is read from {known[name]} ($AIF_CMAB_SCENARIOS), not the packaged one", stacklevel=2)
     return known[name]
+
+
+_ANNOUNCED: set = set()  # overrides already announced in this process
 
 
 def get_scenario(name) -> Scenario:

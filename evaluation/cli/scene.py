@@ -63,8 +63,8 @@ def handle(args) -> int:
     t0 = time.perf_counter()
     if args.scene_command == "synth":
         shape = PAPER_SHAPE if args.paper_size else tuple(args.shape or DEFAULT_SHAPE)
-        if args.snr <= 0:
-            raise ValueError(f"--snr must be positive, got {args.snr}")
+        if not 0 < args.snr < float("inf"):
+            raise ValueError(f"--snr must be positive and finite, got {args.snr}")
         path = write_synthetic_scene(args.out, args.seed, shape, snr=args.snr, progress=not args.quiet)
     elif args.scene_command == "load-envi":
         names = None

@@ -454,3 +454,22 @@ def test_an_agent_file_inconsistent_with_itself_is_refused(saved_agents, tmp_pat
     with pytest.raises(ValueError, match=message):
         Agent.load(edited)
     assert Agent.load(saved_agents[backend]).counts.tolist() == [1, 2, 0]  # the untouched file still loads
+
+
+def test_a_scenario_folder_that_shadows_a_packaged_scenario_is_announced(tmp_path, monkeypatch):
+    from evaluation.scenarios import scenario_path
+    from helpers import ROOT
+
+    (tmp_path / "stationary.toml").write_text((ROOT / "evaluation" / "scenario_files" / "stationary.toml").read_text())
+    monkeypatch.setenv("AIF_CMAB_SCENARIOS", str(tmp_path))
+    with pytest.warns(UserWarning, match=r"scenario 'stationary' is read from .*AIF_CMAB_SCENARIOS.*not the packaged one"):
+        assert scenario_path("stationary") == tmp_path / "stationary.toml"
+
+
+def test_a_scene_with_a_meaningless_snr_is_refused(tmp_path, capsys):
+    from evaluation.cli import main
+
+    for snr in ("nan", "inf", "0"):
+        assert main(["scene", "synth", "--snr", snr, "--out", str(tmp_path / "s.nc")]) == 2
+        assert "--snr must be positive and finite" in capsys.readouterr().err
+    assert not (tmp_path / "s.nc").exists()
