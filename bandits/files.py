@@ -40,6 +40,20 @@ def cache_dir() -> Path:
     return Path(os.environ.get("AIF_CMAB_CACHE") or Path.home() / ".cache" / "aif-cmab").expanduser()
 
 
+#: The temporary files of writes under way in this process (removed by :func:`remove_live_temporaries`).
+_LIVE_TEMPORARIES: set = set()
+
+
+def remove_live_temporaries() -> None:
+    """Remove the temporary files of writes under way: what a process that must exit now calls first."""
+    for tmp in list(_LIVE_TEMPORARIES):
+        try:
+            os.remove(tmp)
+        except OSError:
+            pass
+        _LIVE_TEMPORARIES.discard(tmp)
+
+
 class Terminated(BaseException):
     """Raised in the main thread when SIGTERM arrives during a write (exit status 143)."""
 
@@ -139,6 +153,7 @@ def atomic_path(path):
         except OSError as err:
             raise (_write_error(path, err) or err) from None
         os.close(fd)
+        _LIVE_TEMPORARIES.add(tmp)
         try:
             os.chmod(tmp, 0o666 & ~_umask())
             try:
@@ -150,6 +165,7 @@ def atomic_path(path):
                     raise
                 raise mapped from None
         finally:
+            _LIVE_TEMPORARIES.discard(tmp)
             if os.path.exists(tmp):
                 os.remove(tmp)
 

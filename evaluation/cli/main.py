@@ -8,6 +8,7 @@ loads. Each command's ``handle`` imports what it uses.
 import argparse
 import os
 import sys
+import threading
 import time
 
 from evaluation.cli import analyze_efe, bench, combine, fit, instance, list_models, log, ope, plot, report, run, scene, sweep, trials
@@ -63,6 +64,55 @@ def _write_crash_log(command: str) -> str:
     return str(path)
 
 
+#: Seconds the main thread has to act on SIGINT or SIGTERM itself before the watchdog ends the process.
+SIGNAL_GRACE = 1.0
+#: Set when the main thread has handled an interruption itself (the watchdog then stands down).
+_HANDLED = threading.Event()
+
+
+def _start_signal_watchdog(where: str) -> None:
+    """End the process within :data:`SIGNAL_GRACE` s of SIGINT or SIGTERM, even while it is inside a long compiled call.
+
+    Python runs a signal handler only when the main thread next runs bytecode,
+    which a long XLA compilation or computation can delay for minutes. The C
+    handler still writes the signal's number to the wakeup file descriptor
+    (:func:`signal.set_wakeup_fd`) at once; a daemon thread reads it, gives
+    the main thread the grace period to stop in order (its handler raises,
+    the writers clean up), and otherwise removes the temporary files of the
+    writes under way (finished files are never touched) and exits with the
+    signal's status, 130 or 143.
+    """
+    import signal
+
+    from bandits.files import remove_live_temporaries
+
+    if threading.current_thread() is not threading.main_thread():
+        return
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    try:
+        signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    except ValueError:
+        return
+
+    def watch():
+        while True:
+            data = os.read(read_fd, 1)
+            if not data:
+                return
+            if data[0] not in (signal.SIGINT, signal.SIGTERM):
+                continue
+            time.sleep(SIGNAL_GRACE)
+            if _HANDLED.is_set():  # the main thread stopped in order; let it finish
+                return
+            remove_live_temporaries()
+            what = "interrupted" if data[0] == signal.SIGINT else "terminated"
+            os.write(2, f"{where}: {what}; finished files are kept, no partial file is left\n".encode())
+            os._exit(128 + data[0])
+
+    threading.Thread(target=watch, name="aif-cmab-signal-watchdog", daemon=True).start()
+
+
 def main(argv=None) -> int:
     """Run one command; every failure is one line on stderr, never a traceback.
 
@@ -83,6 +133,8 @@ def main(argv=None) -> int:
         return 2
     where = f"aif-cmab {args.command}"
     previous = signal.signal(signal.SIGTERM, raise_terminated)
+    if argv is None:  # a process of its own (not a call from Python, whose signals are the caller's)
+        _start_signal_watchdog(where)
     try:
         from inference.compilation_cache import enable_compilation_cache
 
@@ -92,9 +144,11 @@ def main(argv=None) -> int:
         print(f"{where}: error: {str(err).splitlines()[0] if str(err) else type(err).__name__}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        _HANDLED.set()
         print(f"{where}: interrupted; finished files are kept, no partial file is left", file=sys.stderr)
         return 130
     except Terminated:
+        _HANDLED.set()
         print(f"{where}: terminated; finished files are kept, no partial file is left", file=sys.stderr)
         return 143
     except Exception as err:  # a bug: one line here, the traceback in a log file

@@ -473,3 +473,36 @@ def test_a_scene_with_a_meaningless_snr_is_refused(tmp_path, capsys):
         assert main(["scene", "synth", "--snr", snr, "--out", str(tmp_path / "s.nc")]) == 2
         assert "--snr must be positive and finite" in capsys.readouterr().err
     assert not (tmp_path / "s.nc").exists()
+
+
+# --- long commands stop on a signal -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("sig, status", [(2, 130), (15, 143)])
+def test_a_long_command_stops_soon_after_a_signal_even_inside_compiled_work(tmp_path, sig, status):
+    """``analyze-efe --quick`` signalled while it compiles and samples: it ends within the 1 s grace plus start-up, 130/143.
+
+    The bound (20 s after the signal) is generous for a slow machine; before the watchdog the same command went on for
+    minutes, its handler waiting for the main thread to leave a compiled call.
+    """
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "efe"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "evaluation.cli", "analyze-efe", "--quick", "--instance", "gaussian", "--quiet", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(12)  # imports done; compiling or sampling now
+    assert proc.poll() is None, "the quick analysis finished before it could be signalled"
+    t0 = time.perf_counter()
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert time.perf_counter() - t0 < 20
+    assert proc.returncode == status, err
+    lines = [line for line in err.strip().splitlines() if "aif-cmab analyze-efe" in line]
+    assert len(lines) == 1 and "no partial file is left" in lines[0] and "Traceback" not in err
+    assert not list(tmp_path.rglob("*.tmp"))
