@@ -115,6 +115,9 @@ def writable_target(path, what: str = "output file") -> Path:
                 else "not a regular file"
             )
             raise ValueError(f"{what} {path} exists and is {kind}; aif-cmab replaces only regular files")
+        parent = os.stat(path.parent)
+        if parent.st_mode & stat.S_ISVTX and os.geteuid() not in (0, os.stat(path).st_uid, parent.st_uid):
+            raise ValueError(f"{what} {path} belongs to another user in a sticky folder ({path.parent}): it cannot be replaced")
     return path
 
 

@@ -506,3 +506,28 @@ def test_a_long_command_stops_soon_after_a_signal_even_inside_compiled_work(tmp_
     lines = [line for line in err.strip().splitlines() if "aif-cmab analyze-efe" in line]
     assert len(lines) == 1 and "no partial file is left" in lines[0] and "Traceback" not in err
     assert not list(tmp_path.rglob("*.tmp"))
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["run", "--instance", "gaussian", "--runs", "1", "--steps", "2", "--out", "{target}"],
+        ["run", "--instance", "gaussian", "--runs", "1", "--steps", "2", "--out", "{tmp}/r.nc", "--log", "{target}"],
+        ["log", "convert", "{tmp}/x.csv", "--labels", "a,b", "--out", "{target}"],
+        ["combine", "{tmp}", "--out", "{target}"],
+        ["bench", "--out", "{target}"],
+        ["scene", "synth", "--out", "{target}"],
+    ],
+)
+@pytest.mark.parametrize("kind", ["link to /dev/null", "fifo"])
+def test_every_command_refuses_a_non_regular_output_before_any_work(tmp_path, capsys, argv, kind):
+    from evaluation.cli import main
+
+    target = _target(kind, tmp_path)
+    (tmp_path / "x.csv").write_text("step,site,chosen,outcome,x0\n0,0,1,a,0.1\n0,1,0,,0.2\n")
+    (tmp_path / "sweep.json").write_text('{"name": "s", "cells": []}')
+    before = os.lstat(target)
+    assert main([a.format(target=target, tmp=tmp_path) for a in argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and ("exists and is" in err or "is a file, not a folder" in err or "symbolic link" in err), err
+    assert os.lstat(target).st_ino == before.st_ino
