@@ -34,12 +34,18 @@ class BackendEntry(NamedTuple):
         belief from a stored history replays the updates in order
         (:func:`evaluation.efe_analysis.fit_beliefs`). Otherwise one update
         conditions on the whole history buffer.
+    smoke_options : dict
+        The smallest options that still run every part of the algorithm (a
+        few warmup steps, draws, particles): what the registry-driven
+        conformance suite (``tests/inference/test_backend_conformance.py``)
+        builds it with, so a new entry is tested without editing a test.
     """
 
     description: str
     factory: str | Callable
     history: bool
     sequential: bool = False
+    smoke_options: dict = {}
 
 
 #: Name -> back-end.
@@ -55,15 +61,24 @@ BACKENDS: dict[str, BackendEntry] = {
         "inference.backends.batch_laplace:batch_laplace",
         history=True,
     ),
-    "nuts": BackendEntry("NumPyro NUTS over the arm's whole history, warm-started", "inference.backends.nuts:nuts", history=True),
+    "nuts": BackendEntry(
+        "NumPyro NUTS over the arm's whole history, warm-started",
+        "inference.backends.nuts:nuts",
+        history=True,
+        smoke_options={"num_warmup": 20, "num_samples": 20, "max_tree_depth": 3},
+    ),
     "vi": BackendEntry(
-        "NumPyro SVI with an autoguide (multivariate, normal or lowrank), warm-started", "inference.backends.svi:svi", history=True
+        "NumPyro SVI with an autoguide (multivariate, normal or lowrank), warm-started",
+        "inference.backends.svi:svi",
+        history=True,
+        smoke_options={"num_steps": 20},
     ),
     "smc": BackendEntry(
         "sequential Monte Carlo: particles reweighted per observation, resampled and moved by HMC when their ESS falls",
         "inference.backends.smc:smc",
         history=True,
         sequential=True,
+        smoke_options={"num_particles": 32},
     ),
 }
 

@@ -2,7 +2,8 @@
 
 A back-end is a NamedTuple of three pure functions:
 
-- ``init(prior) -> state``: from a prior :class:`~inference.belief.GaussianBelief`;
+- ``init(key, prior) -> state``: from a prior :class:`~inference.belief.GaussianBelief`
+  (the key seeds whatever the back-end draws at the start);
 - ``update(key, state, context, outcome) -> (state, info)``: one arm's
   measurement update (a pooled model's joint back-end also takes the ``arm``,
   :mod:`inference.arms`). ``state`` is what the next update needs and nothing

@@ -1,0 +1,76 @@
+"""The back-end contract, checked for every entry of the registry (``inference.backends.BACKENDS``).
+
+Each back-end is built with its entry's ``smoke_options`` on the paper's softmax arm (K = 2, C = 2, F = 3):
+``init(key, prior)`` and ``update(key, state, context, outcome) -> (state,
+info)`` jit and vmap over runs, an update keeps the state's structure, shapes and dtypes, ``info`` is a NamedTuple
+of scalars, and the belief of every arm is one that every registered policy reads (each selects a valid arm
+with finite probabilities where it has them). A new entry is tested here without editing this file.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from bandits.policies import POLICIES, decision_view
+from bandits.policies.base import has_action_probs, uses_truth
+from inference.arms import arm_beliefs
+from inference.backends import BACKENDS
+from models import get_model
+
+K, C, F, RUNS = 2, 2, 3, 3
+
+
+@pytest.fixture(scope="module", params=list(BACKENDS))
+def built(request):
+    name = request.param
+    entry = BACKENDS[name]
+    arms = arm_beliefs(name, n_arms=K, n_features=C, n_labels=F, capacity=None if not entry.history else 8, **entry.smoke_options)
+    keys = jax.random.split(jax.random.PRNGKey(0), RUNS)
+    states = jax.jit(jax.vmap(arms.init))(keys)
+    rng = np.random.default_rng(0)
+    contexts = jnp.asarray(rng.normal(size=(RUNS, C)))
+    update = jax.jit(jax.vmap(arms.update, in_axes=(0, 0, None, 0, None)))
+    after, info = update(keys, states, jnp.asarray(1), contexts, jnp.asarray(2))
+    return name, arms, states, after, info
+
+
+def test_init_and_update_jit_and_vmap_and_keep_the_state_structure(built):
+    name, arms, states, after, info = built
+    assert jax.tree.structure(states) == jax.tree.structure(after), name
+    for a, b in zip(jax.tree.leaves(states), jax.tree.leaves(after)):
+        assert a.shape == b.shape and a.dtype == b.dtype, name
+    assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(after) if jnp.issubdtype(x.dtype, jnp.floating))
+    assert hasattr(info, "_fields") and all(np.shape(v) == (RUNS,) for v in info), (name, info)
+
+
+def test_the_update_changes_only_the_chosen_arm(built):
+    name, arms, states, after, _ = built
+    if arms.pooled:
+        pytest.skip("a pooled model's joint state has no per-arm part")
+    for a, b in zip(jax.tree.leaves(states), jax.tree.leaves(after)):
+        np.testing.assert_array_equal(np.asarray(a)[:, 0], np.asarray(b)[:, 0], err_msg=name)
+
+
+@pytest.mark.parametrize("policy_name", [p for p in POLICIES if not uses_truth(POLICIES[p]())])
+def test_every_policy_reads_the_belief(built, policy_name):
+    name, arms, _, after, _ = built
+    policy = POLICIES[policy_name]()
+    state = jax.tree.map(lambda a: a[0], after)
+    view = decision_view(
+        get_model("softmax_arm"),
+        contexts=jnp.asarray(np.random.default_rng(1).normal(size=(K, C))),
+        belief=arms.beliefs(state),
+        preference=jnp.asarray([0.1, 0.1, 0.8]),
+        target=jnp.asarray(2),
+        counts=jnp.asarray([0, 1]),
+        reward_sums=jnp.zeros(K),
+        label_counts=jnp.asarray([[0, 0, 0], [0, 0, 1]]),
+        step=jnp.asarray(1),
+        horizon=jnp.asarray(10),
+    )
+    arm, info = jax.jit(policy.select)(jax.random.PRNGKey(2), view)
+    assert 0 <= int(arm) < K, (name, policy_name)
+    if has_action_probs(policy):
+        probs = np.asarray(info.action_probs)
+        assert np.all(np.isfinite(probs)) and abs(probs.sum() - 1) < 1e-9, (name, policy_name, probs)
