@@ -58,7 +58,9 @@ def handle(args) -> int:
     from evaluation.logs.replay import replay_log
 
     log = read_log(args.log)
-    check_fit_inputs(log, None, args.model, args.prior, args.concentration)  # before the replay's work
+    check_fit_inputs(  # before the replay's work
+        log, None, args.model, args.prior, args.concentration, runs=args.runs, num_chains=args.chains, num_samples=args.samples
+    )
     t0 = time.perf_counter()
     config = replay_config_from(args, log)
     replay = replay_log(log, config=config, method=args.efe, precision=args.precision)

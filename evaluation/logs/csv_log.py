@@ -17,7 +17,8 @@ column          meaning
 ==============  =========================================================================
 
 Every run must have every step from 0 and every site at each step, with
-exactly one chosen site; a missing or repeated cell is refused by name.
+exactly one chosen site, its outcome on that row only, and one target per
+step; a missing, repeated or malformed cell is refused by its line.
 """
 
 import numpy as np
@@ -43,6 +44,18 @@ def _as_index(values, names: list[str], what: str) -> np.ndarray:
     return np.asarray(out, dtype=np.int64)
 
 
+def _check_numbers(df, column: str, where: str) -> None:
+    """Refuse a feature column with a cell that is empty, not a number or not finite, naming its line."""
+    values = pd.to_numeric(df[column], errors="coerce").to_numpy(dtype=float)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row = int(np.flatnonzero(bad)[0])
+        cell = df[column].iloc[row]
+        shown = "empty (or nan)" if pd.isna(cell) else repr(str(cell))
+        raise ValueError(f"{where}, line {row + 2}: context {column} is {shown}, not a finite number")
+    df[column] = values
+
+
 def log_from_csv(path, *, labels, target=None, p_target: float = 0.8, behaviour: str = "csv", horizon: int | None = None):
     """Read the CSV at ``path`` (module docstring) into a checked decision log.
 
@@ -62,9 +75,12 @@ def log_from_csv(path, *, labels, target=None, p_target: float = 0.8, behaviour:
     Raises
     ------
     ValueError
-        One line naming the problem: a missing column, no feature column, a
-        missing or repeated (run, step, site), not one chosen site per step,
-        an unknown label or site, no target.
+        One line naming the problem: no rows, a missing column, no feature
+        column, a context cell that is empty, not a number or not finite (by
+        its line in the file), a step that is not an integer, a missing or
+        repeated (run, step, site), not one chosen site per step, an outcome
+        missing at the chosen site or given at another, a target that differs
+        between the rows of one step, an unknown label or site, no target.
     """
     from bandits.files import check_input_path
 
@@ -74,6 +90,8 @@ def log_from_csv(path, *, labels, target=None, p_target: float = 0.8, behaviour:
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
         raise ValueError(f"{path} is not a readable CSV ({str(err).splitlines()[0]})") from None
     where = f"{path}"
+    if df.empty:
+        raise ValueError(f"{where}: the CSV has a header but no rows")
     missing = [c for c in REQUIRED if c not in df.columns]
     if missing:
         raise ValueError(f"{where}: missing column(s) {', '.join(missing)}; a CSV log needs {', '.join(REQUIRED)} and x0, x1, ...")
@@ -90,7 +108,14 @@ def log_from_csv(path, *, labels, target=None, p_target: float = 0.8, behaviour:
     else:  # names, in the order they first appear
         site_names = list(dict.fromkeys(raw))
         df["site_index"], n_sites = raw.map({n: i for i, n in enumerate(site_names)}), len(site_names)
-    runs, steps = sorted(df["run"].unique()), sorted(df["step"].unique())
+    for column in features:
+        _check_numbers(df, column, where)
+    step = pd.to_numeric(df["step"], errors="coerce")
+    if step.isna().any() or (step != step.round()).any():
+        row = int(np.flatnonzero(step.isna() | (step != step.round()))[0])
+        raise ValueError(f"{where}, line {row + 2}: step {str(df['step'].iloc[row])!r} is not an integer")
+    df["step"] = step.astype(np.int64)
+    runs, steps = sorted(df["run"].unique()), sorted(int(s) for s in df["step"].unique())
     n_runs, n_steps = len(runs), len(steps)
     if steps != list(range(n_steps)):
         raise ValueError(f"{where}: steps must run 0, 1, ..., {n_steps - 1} in every run, found {steps[:5]}...")
@@ -106,6 +131,16 @@ def log_from_csv(path, *, labels, target=None, p_target: float = 0.8, behaviour:
     if not np.isin(chosen, (0, 1)).all() or np.any(chosen.sum(-1) != 1):
         raise ValueError(f"{where}: 'chosen' must be 0 or 1 with exactly one chosen site per (run, step)")
     choice = chosen.argmax(-1)
+    outcome_given = df["outcome"].notna() & (df["outcome"].astype(str).str.strip() != "")
+    for bad, what in (
+        (outcome_given & (df["chosen"] == 0), "gives an outcome at a site not chosen (leave it empty there)"),
+        (~outcome_given & (df["chosen"] == 1), "has no outcome at the chosen site"),
+    ):
+        if bad.any():
+            raise ValueError(f"{where}, line {int(bad[bad].index.min()) + 2}: the row {what}")
+    if "target" in df.columns and (df.groupby(["run", "step"])["target"].nunique(dropna=False) > 1).any():
+        run, step = df.groupby(["run", "step"])["target"].nunique(dropna=False).pipe(lambda n: n[n > 1]).index[0]
+        raise ValueError(f"{where}: the target differs between the rows of run {run}, step {step}; one preference holds per decision")
     picked = df[df["chosen"] == 1]
     observed = _as_index(picked["outcome"], labels, "label").reshape(n_runs, n_steps)
     contexts = df[features].to_numpy(dtype=float).reshape(shape + (len(features),))

@@ -44,6 +44,7 @@ import xarray as xr
 from numpyro.infer import MCMC, NUTS
 
 from evaluation.logs.replay import Replay
+from inference.validation import check_memory
 from models import get_model, with_precision
 
 #: The preference priors of :func:`fit_preferences`.
@@ -116,8 +117,24 @@ def choice_model(offset, q, choice, segment, group, n_groups, *, prior="target",
         numpyro.sample("choice", dist.Categorical(logits=logits), obs=choice)
 
 
-def check_fit_inputs(log: xr.Dataset, replay: Replay | None, model: str, prior: str, concentration) -> None:
-    """Refuse, with one line, what the fit cannot use (``replay=None``: before the replay is made)."""
+def check_fit_inputs(
+    log: xr.Dataset, replay: Replay | None, model: str, prior: str, concentration, *, runs="joint", num_chains=None, num_samples=None
+) -> None:
+    """Refuse, with one line, what the fit cannot use (``replay=None``: before the replay is made).
+
+    With ``num_chains`` and ``num_samples``, also draws that would not fit the
+    machine's memory (:func:`inference.validation.check_memory`).
+    """
+    if num_chains is not None and num_samples is not None:
+        _, group, _ = segments(log["target"].values, runs)
+        # the draws kept: gamma and p_target per group, a label distribution per segment (float64), held about
+        # three times over (NumPyro's samples, their constrained copy, the DataTree)
+        per_draw = 2 * (int(group.max()) + 1) + len(group) * log.sizes["outcome"]
+        check_memory(
+            3 * 8 * float(num_chains) * float(num_samples) * per_draw,
+            f"the fit's {num_chains} x {num_samples} draws",
+            hint="fewer --samples or --chains",
+        )
     if prior not in PREFERENCE_PRIORS:
         raise ValueError(f"unknown preference prior {prior!r}; choose one of {', '.join(PREFERENCE_PRIORS)}")
     alpha = np.asarray(concentration, dtype=float)
@@ -177,7 +194,7 @@ def fit_preferences(
     """
     import arviz as az
 
-    check_fit_inputs(log, replay, model, prior, concentration)
+    check_fit_inputs(log, replay, model, prior, concentration, runs=runs, num_chains=num_chains, num_samples=num_samples)
     segment, group, logged = segments(log["target"].values, runs)
     n_groups = int(group.max()) + 1
     n_arms, n_labels = replay.q.shape[-2:]

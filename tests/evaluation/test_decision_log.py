@@ -133,8 +133,30 @@ def test_a_csv_log_by_site_names(tmp_path):
         (GOOD.replace("1,south,1,a,b,0.7,0.8\n", ""), "exactly once"),
         (GOOD.replace("0,north,1,b", "0,north,1,z"), "unknown label 'z'"),
         (GOOD.replace(",target", "").replace(",b,0.", ",0.").replace(",,b,0.", ",,0."), "no target"),
+        # a glitched or hand-edited file: one line naming the line of the file and the cell
+        (GOOD.replace("0.3,0.4", "nan,0.4"), r"line 3: context x0 is empty \(or nan\)"),
+        (GOOD.replace("0.3,0.4", "inf,0.4"), "line 3: context x0 is 'inf', not a finite number"),
+        (GOOD.replace("0.3,0.4", "abc,0.4"), "line 3: context x0 is 'abc'"),
+        (GOOD.replace("0,south,0,,b,0.3,0.4", "0,south,0,,b,0.3"), "line 3: context x1 is empty"),
+        (GOOD.replace("1,north,0", "1.5,north,0"), "line 4: step '1.5' is not an integer"),
+        (GOOD.replace("0,north,1", "2,north,1").replace("0,south,0", "2,south,0"), r"steps must run 0, 1, ..., 1 in every run, found \[1, 2\]"),
+        (GOOD.replace("0,north,1", "0,north,2"), "'chosen' must be 0 or 1"),
+        (GOOD.replace("0,south,0,,", "0,south,0,a,"), "line 3: the row gives an outcome at a site not chosen"),
+        (GOOD.replace("0,north,1,b", "0,north,1,"), "line 2: the row has no outcome at the chosen site"),
+        (GOOD.replace("0,north,1,b", "0,north,1,7"), "observed must be label indices in 0..1"),
+        (GOOD.replace("0,south,0,,b", "0,south,0,,a"), "the target differs between the rows of run 0, step 0"),
+        (GOOD.split("\n")[0] + "\n", "a header but no rows"),
+        ("", "not a readable CSV"),
     ],
 )
 def test_a_bad_csv_is_refused_in_one_line(tmp_path, text, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ValueError, match=message) as err:
         log_from_csv(_csv(tmp_path, text), labels=["a", "b"])
+    assert "\n" not in str(err.value)
+
+
+def test_a_csv_of_binary_garbage_is_refused_in_one_line(tmp_path):
+    path = tmp_path / "log.csv"
+    path.write_bytes(bytes(range(128, 256)) * 3)
+    with pytest.raises(ValueError, match="is not a readable CSV"):
+        log_from_csv(path, labels=["a", "b"])

@@ -478,33 +478,41 @@ def test_a_scene_with_a_meaningless_snr_is_refused(tmp_path, capsys):
 # --- long commands stop on a signal -------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("sig, status", [(2, 130), (15, 143)])
-def test_a_long_command_stops_soon_after_a_signal_even_inside_compiled_work(tmp_path, sig, status):
-    """``analyze-efe --quick`` signalled while it compiles and samples: it ends within the 1 s grace plus start-up, 130/143.
+@pytest.mark.parametrize(
+    "command, sig, status",
+    [
+        ("analyze-efe", 2, 130),
+        ("analyze-efe", 15, 143),
+        ("run", 15, 143),
+        ("fit", 2, 130),
+    ],
+)
+def test_a_long_command_stops_soon_after_a_signal_even_inside_compiled_work(tmp_path, log_files, command, sig, status):
+    """A long command signalled while it compiles and samples: it ends within the 1 s grace plus start-up, 130/143.
 
-    The bound (20 s after the signal) is generous for a slow machine; before the watchdog the same command went on for
+    The bound (20 s after the signal) is generous for a slow machine; before the watchdog ``analyze-efe`` went on for
     minutes, its handler waiting for the main thread to leave a compiled call.
     """
     import subprocess
     import sys
     import time
 
-    out = tmp_path / "efe"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "evaluation.cli", "analyze-efe", "--quick", "--instance", "gaussian", "--quiet", "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    out = tmp_path / "out"
+    argv = {
+        "analyze-efe": ["analyze-efe", "--quick", "--instance", "gaussian", "--quiet", "--out", str(out)],
+        "run": ["run", "--instance", "gaussian", "--runs", "2000", "--policies", "aif", "--quiet", "--out", str(out / "r.nc")],
+        "fit": ["fit", str(log_files / "good.nc"), "--samples", "200000", "--quiet", "--out", str(out)],
+    }[command]
+    proc = subprocess.Popen([sys.executable, "-m", "evaluation.cli", *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(12)  # imports done; compiling or sampling now
-    assert proc.poll() is None, "the quick analysis finished before it could be signalled"
+    assert proc.poll() is None, f"{command} finished before it could be signalled"
     t0 = time.perf_counter()
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     assert time.perf_counter() - t0 < 20
     assert proc.returncode == status, err
-    lines = [line for line in err.strip().splitlines() if "aif-cmab analyze-efe" in line]
-    assert len(lines) == 1 and "no partial file is left" in lines[0] and "Traceback" not in err
+    lines = [line for line in err.strip().splitlines() if f"aif-cmab {command}" in line]
+    assert len(lines) == 1 and "no partial file is left" in lines[0] and "Traceback" not in err, err
     assert not list(tmp_path.rglob("*.tmp"))
 
 
@@ -531,3 +539,100 @@ def test_every_command_refuses_a_non_regular_output_before_any_work(tmp_path, ca
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and ("exists and is" in err or "is a file, not a folder" in err or "symbolic link" in err), err
     assert os.lstat(target).st_ino == before.st_ino
+
+
+# --- decision logs: a glitched or edited file, meaningless policy settings, a fit too large --------------------------
+
+
+@pytest.fixture(scope="module")
+def log_files(tmp_path_factory):
+    """A good decision log (3 sites, 2 labels, with propensities), and copies each broken in one way."""
+    from bandits.decision_log import make_log, write_log
+
+    folder = tmp_path_factory.mktemp("logs")
+    rng = np.random.default_rng(0)
+    prop = rng.dirichlet(np.ones(3), size=(2, 6))
+    good = make_log(
+        rng.normal(size=(2, 6, 3, 2)),
+        rng.integers(0, 3, size=(2, 6)),
+        rng.integers(0, 2, size=(2, 6)),
+        np.tile([0.2, 0.8], (6, 1)),
+        label_names=["a", "b"],
+        propensity=prop,
+        behaviour="aif",
+    )
+    write_log(good, folder / "good.nc")
+    data = (folder / "good.nc").read_bytes()
+    (folder / "truncated.nc").write_bytes(data[: len(data) // 2])
+    (folder / "empty.nc").write_bytes(b"")
+
+    def edit(name, change):
+        ds = good.copy(deep=True)
+        change(ds)
+        ds.to_netcdf(folder / f"{name}.nc")
+
+    edit("choice", lambda d: d["choice"].values.__setitem__((0, 0), 99))
+    edit("observed", lambda d: d["observed"].values.__setitem__((1, 2), -3))
+    edit("contexts", lambda d: d["contexts"].values.__setitem__((0, 1, 2, 0), np.inf))
+    edit("propensity", lambda d: d["propensity"].values.__setitem__((0, 0, 0), np.nan))
+    edit("reward", lambda d: d["reward"].values.__setitem__((0, 3), 1 - d["reward"].values[0, 3]))
+    edit("marked", lambda d: d.attrs.__setitem__("has_propensity", 0))
+    edit("target", lambda d: d["target"].values.__setitem__((1, 1), 0))
+    return folder
+
+
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("truncated", "is not a readable decision log"),
+        ("empty", "is not a readable decision log (0 bytes"),
+        ("choice", "choice must be site indices in 0..2, found 0..99"),
+        ("observed", "observed must be label indices in 0..1, found -3..1"),
+        ("contexts", "contexts must be finite; the first bad entry is at index (0, 1, 2, 0)"),
+        ("propensity", "propensity must be finite"),
+        ("reward", "reward at run 0, step 3 is not whether the observed label was the target"),
+        ("marked", "has_propensity = 0 disagrees with the propensity values"),
+        ("target", "target is not the most preferred label"),
+    ],
+)
+@pytest.mark.parametrize("command", ["show", "ope"])
+def test_a_glitched_or_edited_log_is_refused_by_name_and_nothing_written(log_files, tmp_path, capsys, name, message, command):
+    from evaluation.cli import main
+
+    path, out = log_files / f"{name}.nc", tmp_path / "ope"
+    argv = ["log", "show", str(path)] if command == "show" else ["ope", str(path), "--policy", "softmax", "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err and str(path) in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "policy, message",
+    [
+        ("aif:gamma=nan", "gamma must be positive and finite, got nan"),
+        ("aif:gamma=inf", "gamma must be positive and finite, got inf"),
+        ("aif:gamma=-1", "gamma must be positive and finite, got -1"),
+        ("egreedy:epsilon=2", "epsilon must be in [0, 1], got 2"),
+        ("softmax:tau=0", "tau must be positive and finite, got 0"),
+    ],
+)
+def test_a_target_policy_the_mathematics_cannot_use_is_refused_before_the_replay(log_files, tmp_path, capsys, policy, message):
+    from evaluation.cli import main
+
+    out = tmp_path / "ope"
+    assert main(["ope", str(log_files / "good.nc"), "--policy", policy, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert not out.exists()
+
+
+def test_a_fit_too_large_for_the_machine_is_refused_with_its_estimate_before_the_replay(log_files, tmp_path, capsys):
+    """Before: ``--samples 1000000000 --chains 1000`` ran the replay, then died in XLA allocating 8 TB (an internal error)."""
+    from evaluation.cli import main
+
+    out = tmp_path / "fit"
+    assert main(["fit", str(log_files / "good.nc"), "--samples", "1000000000", "--chains", "1000", "--quiet", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "the fit's 1000 x 1000000000 draws needs about" in err and "fewer --samples or --chains" in err
+    assert not out.exists()
