@@ -139,7 +139,7 @@ def test_a_csv_log_by_site_names(tmp_path):
         (GOOD.replace("0.3,0.4", "abc,0.4"), "line 3: context x0 is 'abc'"),
         (GOOD.replace("0,south,0,,b,0.3,0.4", "0,south,0,,b,0.3"), "line 3: context x1 is empty"),
         (GOOD.replace("1,north,0", "1.5,north,0"), "line 4: step '1.5' is not an integer"),
-        (GOOD.replace("0,north,1", "2,north,1").replace("0,south,0", "2,south,0"), r"steps must run 0, 1, ..., 1 in every run, found \[1, 2\]"),
+        (GOOD.replace("0,north,1", "2,north,1").replace("0,south,0", "2,south,0"), r"steps must run 0, 1, \.\.\., 1 .* found \[1, 2\]"),
         (GOOD.replace("0,north,1", "0,north,2"), "'chosen' must be 0 or 1"),
         (GOOD.replace("0,south,0,,", "0,south,0,a,"), "line 3: the row gives an outcome at a site not chosen"),
         (GOOD.replace("0,north,1,b", "0,north,1,"), "line 2: the row has no outcome at the chosen site"),
