@@ -3,7 +3,12 @@
 import json
 import time
 
+from evaluation.cli.catalog import APPROXIMATION_NAMES as ALL_APPROXIMATIONS
 from evaluation.cli.common import backend_help, named_instance, parse_options
+
+#: ``--quick``'s approximations: the paper's (laplace) and the reference's rule (mc); with the back-ends laplace
+#: (the model's default) and nuts, the paper's pair and the reference pair, each through every stage.
+QUICK_APPROXIMATIONS = ("laplace", "mc")
 
 
 def add_parser(sub) -> None:
@@ -38,7 +43,9 @@ def add_parser(sub) -> None:
     )
     efe.add_argument("--model-option", action="append", default=[], metavar="KEY=VALUE", help="a hyperparameter of the model, repeatable")
     efe.add_argument(
-        "--approximations", default="laplace,mc,unscented,probit,laplace-bridge", help="EFE approximations (default: all five)"
+        "--approximations",
+        default=None,
+        help="EFE approximations (default: all five, laplace,mc,unscented,probit,laplace-bridge; --quick: laplace,mc)",
     )
     efe.add_argument("--reference-draws", type=int, default=500, help="reference NUTS draws per chain, 2 chains (default: 500)")
     efe.add_argument(
@@ -55,7 +62,13 @@ def add_parser(sub) -> None:
     efe.add_argument("--seed", type=int, default=0, help="PRNG seed (default: 0)")
     preset = efe.add_mutually_exclusive_group()
     preset.add_argument(
-        "--quick", action="store_true", help="small sizes everywhere, for a smoke test (a few minutes: one compilation per pair dominates)"
+        "--quick",
+        action="store_true",
+        help="a smoke test of every stage at small sizes: the paper's pair and the reference pair only (back-ends "
+        f"laplace (the model's own fast one) and nuts, approximations {','.join(QUICK_APPROXIMATIONS)}, unless --backends or "
+        "--approximations "
+        "say otherwise), 1 trajectory, states at steps 3 and 10, 2 x 6 regret steps; about 4 minutes cold on 2 cores, "
+        "one compilation per pair dominating",
     )
     preset.add_argument(
         "--full",
@@ -90,7 +103,8 @@ def handle(args) -> int:
     catalog.check_model_name(args.model)
     for name in names(args.backends or ""):
         check_backend(name)
-    for name in names(args.approximations):
+    approximations = args.approximations or ",".join(QUICK_APPROXIMATIONS if args.quick else ALL_APPROXIMATIONS)
+    for name in names(approximations):
         catalog.check_approximation_name(name)
     if args.seed is not None:
         check_seed(args.seed, "--seed")
@@ -135,11 +149,16 @@ def handle(args) -> int:
     from inference.backends import batch_backends, default_backend, keeps_history
 
     online = default_backend(args.model)
-    backends = args.backends or ",".join((online,) * (not keeps_history(online)) + batch_backends())
+    if args.backends:
+        backends = args.backends
+    elif args.quick:  # the model's own fast back-end (laplace for the paper's) and nuts, the reference's
+        backends = f"{online},nuts"
+    else:
+        backends = ",".join((online,) * (not keeps_history(online)) + batch_backends())
     config = AnalysisConfig(
         scenario=args.scenario,
         backends=names(backends),
-        approximations=names(args.approximations),
+        approximations=names(approximations),
         seed=args.seed,
         model=args.model,
         model_options=parse_options(args.model_option, "--model-option"),

@@ -173,3 +173,28 @@ def test_backend_options_parse_numbers_booleans_and_none():
     assert isinstance(parsed["num_particles"], int) and parsed["contrast"] is False
     with pytest.raises(ValueError, match="--backend-option must be KEY=VALUE, got 'contrast'"):
         parse_options(["contrast"])
+
+
+@pytest.mark.parametrize(
+    "extra, backends, approximations",
+    [
+        ([], ("laplace", "nuts"), ("laplace", "mc")),
+        (["--backends", "vi", "--approximations", "probit"], ("vi",), ("probit",)),
+        (["--model", "dirichlet_arm"], ("laplace-batch", "nuts"), ("laplace", "mc")),
+    ],
+)
+def test_analyze_efe_quick_runs_the_papers_and_the_reference_pair_unless_told(tmp_path, monkeypatch, extra, backends, approximations):
+    import evaluation.efe_analysis as efe_analysis
+    from evaluation.cli import main
+
+    seen = {}
+
+    def capture(instance, config, **kwargs):
+        seen["config"] = config
+        raise ValueError("captured")
+
+    monkeypatch.setattr(efe_analysis, "analyze_efe", capture)
+    assert main(["analyze-efe", "--quick", "--instance", "gaussian", "--quiet", "--out", str(tmp_path / "efe"), *extra]) == 2
+    config = seen["config"]
+    assert (config.backends, config.approximations) == (backends, approximations)
+    assert (config.n_runs, config.state_steps, config.regret_runs, config.regret_steps) == (1, (3, 10), 2, 6)
