@@ -404,9 +404,17 @@ def format_table(result: dict) -> str:
                     "grows with the buffer",
                 )
             )
+    if "newcomer" in result:
+        from evaluation.newcomer_bench import format_newcomer
+
+        rows += format_newcomer(result["newcomer"])
+    return rows_table(rows, result.get("machine"))
+
+
+def rows_table(rows, machine: dict | None = None) -> str:
+    """Rows of (benchmark, measured, target) as a plain-text table, the machine's line first."""
     width = max(len(r[0]) for r in rows)
     lines = [f"{'benchmark':<{width}}  {'measured':>16}  target", "-" * (width + 34)]
-    machine = result.get("machine")
     if machine:  # the device first: a number means little without it
         lines.insert(0, machine_line(machine))
     lines += [f"{a:<{width}}  {b:>16}  {c}" for a, b, c in rows]

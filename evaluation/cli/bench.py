@@ -33,6 +33,19 @@ def add_parser(sub) -> None:
         "with each of these comma-separated back-ends, e.g. laplace,laplace-batch,vi,nuts,smc "
         "(minutes each; default: none); with --accuracy, the back-ends compared (default: all)",
     )
+    bench.add_argument(
+        "--newcomer",
+        action="store_true",
+        help="instead, (i): what a newcomer waits for, each step a new process with empty caches (no default "
+        "instance, no compilations): make run's steps (instance, both experiments, their plots, the initial trials, "
+        "the report; RUNS=100, TRIAL_RUNS=20) and analyze-efe --quick, against their targets (make run <= 300 s, "
+        "analyze-efe --quick <= 120 s); 15-20 minutes on 2 cores",
+    )
+    bench.add_argument(
+        "--with-tests",
+        action="store_true",
+        help="with --newcomer, also the README's test command in a fresh git clone (target 360 s; 20-40 minutes on 2 cores)",
+    )
     bench.set_defaults(func=handle)
 
 
@@ -45,6 +58,20 @@ def handle(args) -> int:
     for name in backends:
         check_backend(name)
     out = check_output_path(args.out or ("results/accuracy.json" if args.accuracy else "results/bench.json"), what="--out")
+    if args.with_tests and not args.newcomer:
+        raise ValueError("--with-tests belongs to --newcomer")
+    if args.newcomer:
+        if args.accuracy or args.quick or backends:
+            raise ValueError("--newcomer times the newcomer's commands at their own sizes: without --accuracy, --quick or --backends")
+        from evaluation.bench import machine_info, rows_table
+        from evaluation.newcomer_bench import bench_newcomer, format_newcomer
+
+        result = {"machine": machine_info(), "newcomer": bench_newcomer(tests=args.with_tests, progress=True)}
+        result["bench_seconds"] = time.perf_counter() - t0
+        write_json(out, result)
+        print(rows_table(format_newcomer(result["newcomer"]), result["machine"]))
+        print(f"wrote {out} ({result['bench_seconds']:.0f} s; the commands' output in {result['newcomer']['workdir']}/newcomer.log)")
+        return 0
     if args.accuracy:
         from evaluation.accuracy import format_accuracy, run_accuracy_bench
 

@@ -89,3 +89,58 @@ def test_verdict_and_update_growth_on_tiny_sizes():
     timed = bench_backends(["laplace", "laplace-batch"], n_runs=2, n_steps=3, instance=small)
     assert set(timed) == {"laplace", "laplace-batch"}
     assert all(t["wall_s"] > 0 and t["compile_s"] > 0 and (t["runs"], t["steps"]) == (2, 3) for t in timed.values())
+
+
+def test_the_newcomer_bench_times_the_makefiles_run_recipe():
+    """(i)'s steps are the Makefile's ``run`` recipe, command for command, at its RUNS and TRIAL_RUNS."""
+    import re
+    from pathlib import Path
+
+    from evaluation.newcomer_bench import make_run_steps
+
+    text = (Path(__file__).resolve().parents[2] / "Makefile").read_text()
+    recipe = re.search(r"^run:.*?\n((?:\t.*\n)+)", text, re.M).group(1)
+    commands = [line.strip().removeprefix("$(BIN)/aif-cmab ").split() for line in recipe.splitlines() if "aif-cmab" in line]
+    values = {"$(RESULTS)": "R", "$(RUNS)": "100", "$(TRIAL_RUNS)": "20"}
+
+    def substitute(word):
+        for k, v in values.items():
+            word = word.replace(k, v)
+        return word
+
+    assert [[substitute(w) for w in c] for c in commands] == [argv for _, argv in make_run_steps("R", 100, 20)]
+
+
+def test_the_newcomer_bench_runs_each_step_in_a_new_process_with_empty_caches(tmp_path):
+    from evaluation.newcomer_bench import bench_newcomer, format_newcomer
+
+    probe = ["models"]
+    result = bench_newcomer(steps=[("models", "make run", probe), ("models again", "make run", probe)], workdir=tmp_path)
+    assert set(result["steps"]) == {"models", "models again"} and all(s["seconds"] > 0 for s in result["steps"].values())
+    assert result["groups"]["make run"] == pytest.approx(sum(s["seconds"] for s in result["steps"].values()))
+    assert "softmax_arm" in (tmp_path / "newcomer.log").read_text()
+    assert not (tmp_path / "cache" / "jax").exists() or not any((tmp_path / "cache" / "jax").iterdir())
+    rows = format_newcomer(result)
+    assert rows[-1][2] == "no verdict: not the newcomer's steps"
+    with pytest.raises(RuntimeError, match="run --scenario nowhere failed with status 2"):
+        bench_newcomer(steps=[("bad", "make run", ["run", "--scenario", "nowhere"])], workdir=tmp_path / "bad")
+
+
+def test_the_newcomer_rows_give_each_wait_against_its_target():
+    from evaluation.newcomer_bench import format_newcomer
+
+    result = {
+        "runs": 100,
+        "trial_runs": 20,
+        "steps": {
+            "instance": {"group": "make run", "seconds": 40.0},
+            "run dynamic": {"group": "make run", "seconds": 280.0},
+            "analyze-efe --quick": {"group": "analyze-efe --quick", "seconds": 100.0},
+        },
+        "groups": {"make run": 320.0, "analyze-efe --quick": 100.0},
+    }
+    rows = {name: (measured, note) for name, measured, note in format_newcomer(result)}
+    assert format_newcomer(dict(result, runs=10))[-2][2] == "<= 300 s at 100 runs and 20 trial runs only"
+    assert rows["(i) make run: run dynamic, cold"] == ("280.0 s", "")
+    assert rows["(i) make run (100 runs, trials 20), cold, wall"] == ("320.0 s", "<= 300 s: missed")
+    assert rows["(i) analyze-efe --quick, cold, wall"] == ("100.0 s", "<= 120 s: met")
