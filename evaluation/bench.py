@@ -404,10 +404,6 @@ def format_table(result: dict) -> str:
                     "grows with the buffer",
                 )
             )
-    if "newcomer" in result:
-        from evaluation.newcomer_bench import format_newcomer
-
-        rows += format_newcomer(result["newcomer"])
     return rows_table(rows, result.get("machine"))
 
 
