@@ -54,7 +54,7 @@ test-fast: $(BIN)/.installed
 docs: $(BIN)/.installed
 	cd docs && AIF_CMAB_QUICK=$(if $(FULL),0,1) MPLBACKEND=module://matplotlib_inline.backend_inline \
 	  AIF_CMAB_NB_CACHE=$(CURDIR)/.jupyter_cache/$(if $(FULL),full,quick) \
-	  $(CURDIR)/$(BIN)/sphinx-build -W --keep-going -q -b html . _build/html
+	  $(abspath $(BIN))/sphinx-build -W --keep-going -q -b html . _build/html
 	@echo "built docs/_build/html/index.html"
 
 docs-serve: docs

@@ -31,8 +31,13 @@ PAGES = {"landing": "index.html", "api": "api/backends.html", "notebook": "noteb
 
 
 def build_site() -> subprocess.CompletedProcess:
-    """``make docs`` (quick mode): sphinx-build with warnings as errors, notebooks through the shared cache."""
-    return subprocess.run(["make", "-s", "docs"], cwd=ROOT, capture_output=True, text=True)  # hangs: the suite's timeout
+    """``make docs`` (quick mode): sphinx-build with warnings as errors, notebooks through the shared cache.
+
+    Built with the environment that runs the tests (``VENV=sys.prefix``, its install taken as done: ``-o``),
+    so the test never installs anything, also in a checkout without its own ``.venv``.
+    """
+    argv = ["make", "-s", "docs", f"VENV={sys.prefix}", "-o", f"{sys.prefix}/bin/.installed"]
+    return subprocess.run(argv, cwd=ROOT, capture_output=True, text=True)  # hangs: the suite's timeout
 
 
 def chromium_path() -> str | None:
