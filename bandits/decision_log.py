@@ -193,8 +193,9 @@ def check_log(ds: xr.Dataset, where: str = "the log") -> xr.Dataset:
         _check_distributions("preference", ds["preference"].values, positive=True)
         if np.any(ds["target"].values != ds["preference"].values.argmax(-1)):
             raise ValueError("target is not the most preferred label of the preference")
-        if np.any(ds["reward"].values != (ds["observed"].values == ds["target"].values)):
-            r, t = (int(i) for i in np.argwhere(ds["reward"].values != (ds["observed"].values == ds["target"].values))[0])
+        wrong_reward = ds["reward"].values != (ds["observed"].values == ds["target"].values)
+        if wrong_reward.any():
+            r, t = (int(i) for i in np.argwhere(wrong_reward)[0])
             raise ValueError(f"reward at run {r}, step {t} is not whether the observed label was the target")
         marked = int(ds.attrs.get("has_propensity", 0))
         if marked not in (0, 1) or bool(marked) != bool(np.isfinite(ds["propensity"].values).any()):

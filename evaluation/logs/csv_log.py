@@ -111,8 +111,9 @@ def log_from_csv(path, *, labels, target=None, p_target: float = 0.8, behaviour:
     for column in features:
         _check_numbers(df, column, where)
     step = pd.to_numeric(df["step"], errors="coerce")
-    if step.isna().any() or (step != step.round()).any():
-        row = int(np.flatnonzero(step.isna() | (step != step.round()))[0])
+    not_integer = (step.isna() | (step != step.round())).to_numpy()
+    if not_integer.any():
+        row = int(np.flatnonzero(not_integer)[0])
         raise ValueError(f"{where}, line {row + 2}: step {str(df['step'].iloc[row])!r} is not an integer")
     df["step"] = step.astype(np.int64)
     runs, steps = sorted(df["run"].unique()), sorted(int(s) for s in df["step"].unique())
@@ -138,8 +139,9 @@ def log_from_csv(path, *, labels, target=None, p_target: float = 0.8, behaviour:
     ):
         if bad.any():
             raise ValueError(f"{where}, line {int(bad[bad].index.min()) + 2}: the row {what}")
-    if "target" in df.columns and (df.groupby(["run", "step"])["target"].nunique(dropna=False) > 1).any():
-        run, step = df.groupby(["run", "step"])["target"].nunique(dropna=False).pipe(lambda n: n[n > 1]).index[0]
+    targets_per_step = df.groupby(["run", "step"])["target"].nunique(dropna=False) if "target" in df.columns else None
+    if targets_per_step is not None and (targets_per_step > 1).any():
+        run, step = targets_per_step[targets_per_step > 1].index[0]
         raise ValueError(f"{where}: the target differs between the rows of run {run}, step {step}; one preference holds per decision")
     picked = df[df["chosen"] == 1]
     observed = _as_index(picked["outcome"], labels, "label").reshape(n_runs, n_steps)
