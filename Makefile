@@ -7,6 +7,10 @@
 # make docs  build the documentation site into docs/_build/html (notebooks at the reduced size; FULL=1 at full
 #            size), warnings as errors; notebook executions are cached in .jupyter_cache/ (unchanged sources
 #            execute nothing). make docs-serve serves it on http://127.0.0.1:8000
+# make analysis  the approximation study (results/study/): analyze-efe at the paper's gamma with every pair, then the
+#            paper's and the reference's back-ends with a gamma grid, at another prior scale and at another horizon,
+#            and results/study/ANALYSIS.md across the four (default sizes: about an hour on 2 cores; FULL=1 at the
+#            paper's size: many hours). Each step keeps checkpoints, so an interrupted run resumes.
 # make lock  refresh constraints.txt, the tested versions CI installs (make test CONSTRAINTS=constraints.txt)
 #
 # A Python >= 3.12 is needed (ArviZ 1.x and a current jax need it). The first one
@@ -26,7 +30,7 @@ FIND_PYTHON = for p in $(PYTHON) python3.12 python3.13 python3.14 python3 $$(ls 
 	  if command -v $$p >/dev/null 2>&1 && $$p -c 'import sys; sys.exit(sys.version_info < (3, 12))' >/dev/null 2>&1; then echo $$p; break; fi; \
 	done
 
-.PHONY: run test test-fast lint lock clean docs docs-serve
+.PHONY: run test test-fast lint lock clean docs docs-serve analysis
 
 $(BIN)/.installed: pyproject.toml
 	@py=$$($(FIND_PYTHON)); \
@@ -44,6 +48,17 @@ run: $(BIN)/.installed
 	$(BIN)/aif-cmab plot $(RESULTS)/dynamic.nc --out $(RESULTS)/dynamic.png
 	$(BIN)/aif-cmab trials --runs $(TRIAL_RUNS) --out $(RESULTS)/trials.nc
 	$(BIN)/aif-cmab report $(RESULTS)
+
+STUDY   ?= $(RESULTS)/study
+STUDY_SIZE := $(if $(FULL),--full,)
+STUDY_PAIRS := --backends laplace,nuts --approximations laplace,mc,unscented
+OTHER_HORIZON ?= $(if $(FULL),60,80)
+analysis: $(BIN)/.installed
+	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) --out $(STUDY)/paper
+	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_PAIRS) --gammas 10,30,100 --out $(STUDY)/gamma
+	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_PAIRS) --scenario evaluation/approximation_study/dynamic_prior1.toml --out $(STUDY)/prior1
+	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_PAIRS) --regret-steps $(OTHER_HORIZON) --out $(STUDY)/horizon
+	$(BIN)/aif-cmab report --analysis $(STUDY)/paper $(STUDY)/gamma $(STUDY)/prior1 $(STUDY)/horizon --out $(STUDY)/ANALYSIS.md
 
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest -n 2 --dist worksteal

@@ -5,8 +5,10 @@ A checkpoint folder holds two kinds of file:
 - ``grid.nc``: the analysis Dataset of stages 1-5 (states, reference,
   beliefs, EFE grid, metrics) without the regret, written by
   :func:`evaluation.efe_analysis.write_analysis`;
-- ``regret_<backend>_<approximation>.json``: the final regret of each run and
-  the seconds of one (back-end, approximation) experiment.
+- ``regret_<backend>_<approximation>.json``: the final regret of each run,
+  the seconds and the exploration measures of one (back-end, approximation)
+  experiment; ``regret_<backend>_<approximation>_gamma<g>_seed<s>.json`` the
+  same for a run of the gamma grid.
 
 Each file carries a key: the SHA-256 of everything its result depends on
 (the analysis options that stage reads, the instance's arrays, the
@@ -31,7 +33,7 @@ import numpy as np
 PACKAGES = ("bandits", "inference", "models", "evaluation")
 
 #: Options of :class:`~evaluation.efe_analysis.AnalysisConfig` that only the regret stage reads.
-REGRET_FIELDS = ("regret_runs", "regret_steps", "runner_options")
+REGRET_FIELDS = ("regret_runs", "regret_steps", "runner_options", "gamma_grid")
 
 #: Options of the analysis that one pair's regret experiment depends on (with that back-end's runner options).
 RUN_FIELDS = ("scenario", "seed", "regret_runs", "regret_steps", "gamma", "n_samples", "model", "model_options")
@@ -122,32 +124,42 @@ class Checkpoint:
         self.folder.mkdir(parents=True, exist_ok=True)
         self.write_grid(ds.assign_attrs(checkpoint_key=key), self.folder / "grid.nc")
 
-    def _pair_path(self, backend: str, approximation: str) -> Path:
-        return self.folder / f"regret_{backend}_{approximation}.json"
+    def _pair_path(self, backend: str, approximation: str, tag: str = "") -> Path:
+        return self.folder / f"regret_{backend}_{approximation}{tag}.json"
 
-    def load_regret(self, backend: str, approximation: str, key: str, n_runs: int):
-        """``(final regret per run, seconds)`` of a pair stored under ``key``, or None (a warning unless absent)."""
-        path = self._pair_path(backend, approximation)
+    def load_regret(self, backend: str, approximation: str, key: str, n_runs: int, fields=("seconds",), tag: str = ""):
+        """The record of a pair stored under ``key`` (``final_regret`` (n_runs,) and ``fields``), or None.
+
+        None when absent, and with a warning when unreadable, written under
+        another key, or without one of ``fields`` (an older checkpoint).
+        ``tag`` names a run other than the analysis' own (a gamma grid's).
+        """
+        path = self._pair_path(backend, approximation, tag)
         if not path.exists():
             return None
         try:
             payload = json.loads(path.read_text())
-            regret = np.asarray(payload["regret"], float)
-            seconds = float(payload["seconds"])
             stored = payload["key"]
+            record = {"final_regret": np.asarray(payload["final_regret"], float)}
+            for name in fields:
+                value = payload[name]
+                record[name] = float(value) if np.ndim(value) == 0 else np.asarray(value, float)
         except (OSError, ValueError, KeyError, TypeError) as err:
-            warnings.warn(f"ignoring checkpoint {path}: not a regret checkpoint ({type(err).__name__}: {err})", stacklevel=2)
+            warnings.warn(
+                f"ignoring checkpoint {path}: not a regret checkpoint of this version ({type(err).__name__}: {err})", stacklevel=2
+            )
             return None
-        if stored != key or regret.shape != (n_runs,):
+        if stored != key or record["final_regret"].shape != (n_runs,):
             warnings.warn(f"ignoring checkpoint {path}: written for other analysis options, instance, versions or code", stacklevel=2)
             return None
         self.reused.append(path.name)
-        return regret, seconds
+        return record
 
-    def save_regret(self, backend: str, approximation: str, key: str, regret, seconds: float) -> None:
-        """Store one pair's final regret per run and its seconds under ``key``."""
+    def save_regret(self, backend: str, approximation: str, key: str, record: dict, tag: str = "") -> None:
+        """Store one pair's record (``final_regret`` per run, its seconds, its other measures) under ``key``."""
         from bandits.files import write_json
 
         self.folder.mkdir(parents=True, exist_ok=True)
-        payload = {"key": key, "backend": backend, "approximation": approximation, "seconds": seconds}
-        write_json(self._pair_path(backend, approximation), {**payload, "regret": np.asarray(regret, float).tolist()})
+        payload = {"key": key, "backend": backend, "approximation": approximation}
+        values = {k: (float(v) if np.ndim(v) == 0 else np.asarray(v, float).tolist()) for k, v in record.items()}
+        write_json(self._pair_path(backend, approximation, tag), {**payload, **values})

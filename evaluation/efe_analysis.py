@@ -53,13 +53,15 @@ from tqdm.auto import tqdm
 from bandits.efe import METHODS, all_arms_efe
 from bandits.netcdf import check_format, format_stamp
 from bandits.policies import ActiveInference
+from evaluation.approximation_study.calibration import COEFFICIENT_MEASURES, belief_calibration
+from evaluation.approximation_study.decomposition import reference_belief_grid, reference_terms
+from evaluation.approximation_study.exploration import CURVES, PER_RUN, results_exploration
 from inference.arms import param_belief, starting_belief
 from inference.backends import backend_spec, build_backend, check_backend, default_backend, is_sequential, keeps_history
 from inference.backends.nuts import run_nuts
-from inference.belief import GaussianBelief, SampleBelief
+from inference.belief import GaussianBelief
 from inference.history import History
-from inference.outcome_integrals import get_integrals, moments_from_draws, sample_count
-from inference.predictive import draws_logits
+from inference.outcome_integrals import get_integrals, sample_count
 from inference.validation import check_count
 from models import code_outcome, code_preference, get_model, with_precision
 
@@ -77,7 +79,24 @@ TITLE = "aif-cmab EFE approximation analysis"
 
 #: The groups of an analysis file and the variables of the in-memory Dataset each holds.
 GROUPS = {
-    "efe": ("G", "risk", "ambiguity", "q", "G_ref", "G_ref_se", "q_ref"),
+    "efe": (
+        "G",
+        "risk",
+        "ambiguity",
+        "q",
+        "G_ref",
+        "G_ref_se",
+        "q_ref",
+        "risk_ref",
+        "ambiguity_ref",
+        "G_refbelief",
+        "risk_refbelief",
+        "ambiguity_refbelief",
+        "q_refbelief",
+    ),
+    "calibration": tuple(f"calib_{name}" for name in COEFFICIENT_MEASURES),
+    "exploration": tuple(f"explore_{name}" for name in PER_RUN + CURVES),
+    "gamma_grid": ("grid_regret", "best_gamma", "best_gamma_regret"),
     "efe_error": ("relative_error",),
     "metrics": (
         "choice_agreement",
@@ -124,6 +143,8 @@ class AnalysisConfig:
     model_options : further hyperparameters of its program.
     keep_draws : reference draws kept per chain in the file (evenly thinned; 0 keeps none).
         r_hat and ESS are computed from all of them first.
+    gamma_grid : precisions at which every pair is tuned and evaluated at its best
+        (:mod:`evaluation.approximation_study.gamma_grid`; empty: no grid).
     """
 
     scenario: str = "dynamic"
@@ -144,9 +165,15 @@ class AnalysisConfig:
     model: str = "softmax_arm"
     model_options: dict = field(default_factory=dict)
     keep_draws: int = KEEP_DRAWS
+    gamma_grid: tuple = ()
 
     def __post_init__(self):
+        from evaluation.approximation_study.gamma_grid import check_gamma_grid
+
         check_count(self.keep_draws, "keep_draws", minimum=0)
+        if not np.isfinite(float(self.gamma)) or float(self.gamma) <= 0:
+            raise ValueError(f"gamma must be finite and > 0, got {self.gamma}")
+        object.__setattr__(self, "gamma_grid", check_gamma_grid(self.gamma_grid))
         for name in self.backends:
             check_backend(name)
         model = get_model(self.model)
@@ -368,23 +395,6 @@ def reference_draws(
     return ReferenceRun(*(np.asarray(a) for a in _map_states(fn, histories, key)))
 
 
-def _reference_efe(draws, contexts, log_pref, to_belief=lambda b: b):
-    """MC EFE over the reference draws, with the standard error of G (per-draw terms, iid approximation).
-
-    ``to_belief`` maps a :class:`SampleBelief` of latent draws to the arm's belief (identity for the softmax arm).
-    """
-
-    def arm(d, x, lp):
-        z = draws_logits(to_belief(SampleBelief(d)), x)
-        m = moments_from_draws(z)
-        p = jax.nn.softmax(z, axis=-1)
-        phi = p @ (jnp.log(m.q) - lp) - jnp.sum(jax.scipy.special.xlogy(p, p), axis=-1)
-        return jnp.mean(phi), jnp.std(phi) / jnp.sqrt(phi.shape[0]), m.q
-
-    flat = draws.reshape(draws.shape[:2] + (-1, draws.shape[-1]))
-    return jax.jit(jax.vmap(jax.vmap(arm, in_axes=(0, 0, None))))(flat, contexts, log_pref)
-
-
 def action_kl(g_ref: np.ndarray, g: np.ndarray, gamma: float) -> np.ndarray:
     """``KL(softmax(-gamma G_ref) || softmax(-gamma G))`` over the last axis (arms)."""
     lp = jax.nn.log_softmax(-gamma * jnp.asarray(g_ref), axis=-1)
@@ -401,6 +411,9 @@ class Reference(NamedTuple):
     G: np.ndarray  # (S, K) Monte Carlo EFE over the reference draws
     G_se: np.ndarray
     q: np.ndarray  # (S, K, F)
+    risk: np.ndarray  # (S, K)
+    ambiguity: np.ndarray  # (S, K)
+    on_reference: dict  # every approximation's rule on the reference draws (reference_belief_grid): (S, K, A)
 
 
 class Inputs(NamedTuple):
@@ -431,25 +444,36 @@ def analysis_inputs(instance, config: AnalysisConfig, key) -> Inputs:
 
 
 def reference_stage(inputs: Inputs, instance, config: AnalysisConfig, key) -> Reference:
-    """Stage 2, reference: long NUTS runs per (state, arm), ArviZ's r_hat and bulk ESS, and the reference EFE."""
+    """Stage 2, reference: long NUTS runs per (state, arm), ArviZ's r_hat and bulk ESS, the reference EFE and its terms,
+    and every approximation's rule applied to the reference draws (the integral part of the study's split)."""
     scenario = inputs.scenario
     run = reference_draws(inputs.states.histories, inputs.prior, key, config, scenario.prior_mean, scenario.prior_var, instance.n_outcomes)
     posterior = xr.Dataset({"latent": (("chain", "draw", "state", "arm", "latent_dim"), np.moveaxis(run.draws, (2, 3), (0, 1)))})
     rhat = az.rhat(posterior)["latent"].max("latent_dim").values
     ess = az.ess(posterior, method="bulk")["latent"].min("latent_dim").values
-    g, g_se, q = (np.asarray(a) for a in _reference_efe(jnp.asarray(run.draws), inputs.contexts, inputs.log_pref, inputs.to_belief))
-    return Reference(run, rhat, ess, g, g_se, q)
+    draws = jnp.asarray(run.draws)
+    terms = reference_terms(draws, inputs.contexts, inputs.log_pref, inputs.to_belief)
+    on_reference = reference_belief_grid(
+        draws, inputs.contexts, inputs.log_pref, config.approximations, config.n_samples, jax.random.fold_in(key, 1), inputs.to_belief
+    )
+    return Reference(run, rhat, ess, terms["G"], terms["G_se"], terms["q"], terms["risk"], terms["ambiguity"], on_reference)
 
 
-def efe_grid(inputs: Inputs, instance, config: AnalysisConfig, key_fit, key_efe, bar=None, timings=None) -> dict:
+def efe_grid(inputs: Inputs, instance, config: AnalysisConfig, key_fit, key_efe, bar=None, timings=None, reference=None) -> dict:
     """Stages 3 and 4, beliefs and EFE grid: each back-end's belief on every state, and the EFE under each approximation.
 
-    Returns ``{"G", "risk", "ambiguity": (S, K, backend, approximation), "q": (..., F)}``.
+    Returns ``{"G", "risk", "ambiguity": (S, K, backend, approximation), "q": (..., F)}``, and with a
+    ``reference`` whose model's belief lives in the reference's coordinates (a Gaussian prior) each
+    back-end's calibration (:func:`~evaluation.approximation_study.calibration.belief_calibration`) as
+    ``calib_<measure>`` (S, K, backend); NaN otherwise.
     """
     n_states, n_arms = inputs.states.contexts.shape[:2]
     shape = (n_states, n_arms, len(config.backends), len(config.approximations))
     out = {k: np.full(shape, np.nan) for k in ("G", "risk", "ambiguity")}
     out["q"] = np.full(shape + (inputs.spec.n_outcomes,), np.nan)
+    calibrate = reference is not None and inputs.spec.model.gaussian_prior
+    for measure in COEFFICIENT_MEASURES:
+        out[f"calib_{measure}"] = np.full(shape[:3], np.nan)
     for i, name in enumerate(config.backends):
         if bar is not None:
             bar.set_postfix_str(f"beliefs {name}")
@@ -472,6 +496,9 @@ def efe_grid(inputs: Inputs, instance, config: AnalysisConfig, key_fit, key_efe,
             efe = fn(keys, beliefs, inputs.contexts, inputs.log_pref)
             for var in ("G", "risk", "ambiguity", "q"):
                 out[var][:, :, i, j] = np.asarray(getattr(efe, var))
+        if calibrate:
+            for measure, value in belief_calibration(beliefs, jnp.asarray(reference.run.draws), inputs.contexts).items():
+                out[f"calib_{measure}"][:, :, i] = value
         if timings is not None:
             timings[f"beliefs_{name}"] = time.perf_counter() - t0
         if bar is not None:
@@ -497,54 +524,96 @@ def agreement_metrics(G: np.ndarray, G_ref: np.ndarray, gamma: float) -> dict:
     return {"relative_error": rel, "choice_agreement": agree.astype(float), "rank_agreement": rank, "action_kl": kl}
 
 
-def regret_stage(scenario, instance, config: AnalysisConfig, bar=None, checkpoint=None, precision: str = "float64"):
-    """Stage 6, regret: an AIF experiment per (back-end, approximation); ``(final regret (b, a, run), seconds (b, a))``.
+def pair_record(scenario, instance, config: AnalysisConfig, backend: str, approximation: str, gamma: float, seed: int) -> dict:
+    """One pair's regret experiment at ``gamma`` on the draws of ``seed``: its record.
+
+    ``{"final_regret": (R,), "seconds": float}`` and the exploration measures
+    (:func:`~evaluation.approximation_study.exploration.results_exploration`).
+    """
+    from evaluation.experiment import run_scenario
+
+    ds = run_scenario(
+        scenario,
+        policies={"aif": ActiveInference(gamma, method=approximation, n_samples=config.n_samples)},
+        n_runs=config.regret_runs,
+        n_steps=config.regret_steps,
+        seed=seed,
+        backend=backend,
+        backend_options=config.runner_options.get(backend, {}),
+        instance=instance,
+        progress=False,
+        model=config.model,
+        model_options=config.model_options,
+    )
+    return {
+        "final_regret": ds["cumulative_regret"].isel(step=-1).sel(policy="aif").values,
+        "seconds": float(ds["run_seconds"].sel(policy="aif") + ds["compile_seconds"].sel(policy="aif")),
+        **results_exploration(ds),
+    }
+
+
+#: The fields of a pair's record besides its final regret (checked when a checkpoint is read back).
+RECORD_FIELDS = ("seconds",) + PER_RUN + CURVES
+
+
+def regret_stage(scenario, instance, config: AnalysisConfig, bar=None, checkpoint=None, precision: str = "float64") -> dict:
+    """Stage 6, regret: an AIF experiment per (back-end, approximation), and the gamma grid when the config has one.
 
     Every pair runs ``scenario`` with the same seed, so all see the same draws.
     With a :class:`~evaluation.analysis_checkpoint.Checkpoint`, a pair stored
     under the same key is read back instead of run, and each pair run is
-    stored as soon as it ends.
+    stored as soon as it ends (the grid's runs too, one file per gamma and seed).
+
+    Returns
+    -------
+    dict of arrays: ``final_regret`` (b, a, run), ``regret_seconds`` (b, a), ``explore_<m>``
+    (b, a, run) for the per-run measures and (b, a, step) for the curves; with a grid
+    (:func:`~evaluation.approximation_study.gamma_grid.run_gamma_grid`) also ``grid_regret``
+    (b, a, gamma, run), ``best_gamma`` (b, a), ``best_gamma_regret`` (b, a, run).
     """
+    from dataclasses import replace
+
     from evaluation.analysis_checkpoint import regret_key
-    from evaluation.experiment import run_scenario
+    from evaluation.approximation_study.gamma_grid import run_gamma_grid
 
     n_b, n_a = len(config.backends), len(config.approximations)
-    regret = np.full((n_b, n_a, max(config.regret_runs, 1)), np.nan)
-    seconds = np.full((n_b, n_a), np.nan)
+    n_runs = max(config.regret_runs, 1)
+    out = {"final_regret": np.full((n_b, n_a, n_runs), np.nan), "regret_seconds": np.full((n_b, n_a), np.nan)}
+    for name in PER_RUN:
+        out[f"explore_{name}"] = np.full((n_b, n_a, n_runs), np.nan)
+    for name in CURVES:
+        out[f"explore_{name}"] = np.full((n_b, n_a, config.regret_steps), np.nan)
     if config.regret_runs <= 0:
-        return regret, seconds
+        return out
+
+    def run_pair(backend, approx, gamma, seed):
+        main = np.isclose(gamma, config.gamma) and seed == config.seed
+        tag = "" if main else f"_gamma{gamma:g}_seed{seed}"
+        stored = key = None
+        if checkpoint is not None:
+            key = regret_key(replace(config, gamma=gamma, seed=seed), instance, precision, backend, approx)
+            stored = checkpoint.load_regret(backend, approx, key, config.regret_runs, fields=RECORD_FIELDS, tag=tag)
+        if stored is None:
+            if bar is not None:
+                bar.set_postfix_str(f"regret {backend}/{approx}" + ("" if main else f" gamma {gamma:g}"))
+            stored = pair_record(scenario, instance, config, backend, approx, gamma, seed)
+            if checkpoint is not None:
+                checkpoint.save_regret(backend, approx, key, stored, tag=tag)
+        return stored
+
+    records = {}
     for i, name in enumerate(config.backends):
         for j, approx in enumerate(config.approximations):
-            stored = key = None
-            if checkpoint is not None:
-                key = regret_key(config, instance, precision, name, approx)
-                stored = checkpoint.load_regret(name, approx, key, config.regret_runs)
-            if stored is None:
-                if bar is not None:
-                    bar.set_postfix_str(f"regret {name}/{approx}")
-                ds = run_scenario(
-                    scenario,
-                    policies={"aif": ActiveInference(config.gamma, method=approx, n_samples=config.n_samples)},
-                    n_runs=config.regret_runs,
-                    n_steps=config.regret_steps,
-                    seed=config.seed,
-                    backend=name,
-                    backend_options=config.runner_options.get(name, {}),
-                    instance=instance,
-                    progress=False,
-                    model=config.model,
-                    model_options=config.model_options,
-                )
-                stored = (
-                    ds["cumulative_regret"].isel(step=-1).sel(policy="aif").values,
-                    float(ds["run_seconds"].sel(policy="aif") + ds["compile_seconds"].sel(policy="aif")),
-                )
-                if checkpoint is not None:
-                    checkpoint.save_regret(name, approx, key, *stored)
-            regret[i, j], seconds[i, j] = stored
+            records[name, approx] = record = run_pair(name, approx, config.gamma, config.seed)
+            out["final_regret"][i, j], out["regret_seconds"][i, j] = record["final_regret"], record["seconds"]
+            for measure in PER_RUN + CURVES:
+                out[f"explore_{measure}"][i, j] = record[measure]
             if bar is not None:
                 bar.update(1)
-    return regret, seconds
+    if config.gamma_grid:
+        grid = run_gamma_grid(run_pair, config.backends, config.approximations, config.gamma_grid, config.seed, config.gamma, records, bar)
+        out.update({k: v for k, v in grid.items() if k != "best_gamma_records"})
+    return out
 
 
 @with_precision
@@ -570,7 +639,10 @@ def analyze_efe(
     key_fit, key_ref, key_efe = jax.random.split(jax.random.PRNGKey(config.seed), 3)
     key = grid_key(config, instance, precision) if store is not None else None
     grid = store.load_grid(key) if store is not None else None
-    total = (grid is None) * (1 + len(config.backends)) + (config.regret_runs > 0) * len(config.backends) * len(config.approximations)
+    n_pairs = len(config.backends) * len(config.approximations)
+    total = (grid is None) * (1 + len(config.backends)) + (config.regret_runs > 0) * n_pairs * (
+        1 + (len(config.gamma_grid) + 1) * bool(config.gamma_grid)
+    )
     with tqdm(total=total, desc="analyze-efe", disable=not progress) as bar:
         if grid is None:
             timings = {}
@@ -582,42 +654,61 @@ def analyze_efe(
             reference = reference_stage(inputs, instance, config, key_ref)
             timings["reference"] = time.perf_counter() - t0
             bar.update(1)
-            out = efe_grid(inputs, instance, config, key_fit, key_efe, bar, timings)
+            out = efe_grid(inputs, instance, config, key_fit, key_efe, bar, timings, reference)
             metrics = agreement_metrics(out["G"], reference.G, config.gamma)
-            pairs = (len(config.backends), len(config.approximations))
-            no_regret = (np.full(pairs + (1,), np.nan), np.full(pairs, np.nan))
-            grid = analysis_dataset(inputs, reference, out, metrics, no_regret, instance, config, timings)
+            grid = analysis_dataset(inputs, reference, out, metrics, None, instance, config, timings)
             if store is not None:
                 store.save_grid(grid, key)
         t0 = time.perf_counter()
         regret = regret_stage(get_scenario(config.scenario), instance, config, bar, store, precision)
     timings = {**json.loads(grid.attrs["timings"]), "regret": time.perf_counter() - t0}
     reused = store.reused if store is not None else []
-    return with_regret(grid, *regret).assign_attrs(
+    return with_regret(grid, regret, config).assign_attrs(
         config=json.dumps(asdict(config)), timings=json.dumps(timings), reused_checkpoints=json.dumps(reused)
     )
 
 
-def with_regret(ds: xr.Dataset, regret: np.ndarray, seconds: np.ndarray) -> xr.Dataset:
-    """``ds`` with the regret stage's ``final_regret`` (backend, approximation, regret_run) and ``regret_seconds``."""
-    ds = ds.drop_vars(["final_regret", "regret_seconds", "regret_run"], errors="ignore")
+#: Variables of the regret stage (:func:`regret_stage`) and their dims.
+REGRET_DIMS = {
+    "final_regret": ("backend", "approximation", "regret_run"),
+    "regret_seconds": ("backend", "approximation"),
+    **{f"explore_{m}": ("backend", "approximation", "regret_run") for m in PER_RUN},
+    **{f"explore_{m}": ("backend", "approximation", "regret_step") for m in CURVES},
+    "grid_regret": ("backend", "approximation", "gamma", "regret_run"),
+    "best_gamma": ("backend", "approximation"),
+    "best_gamma_regret": ("backend", "approximation", "regret_run"),
+}
+
+
+def with_regret(ds: xr.Dataset, regret: dict, config: AnalysisConfig | None = None) -> xr.Dataset:
+    """``ds`` with the regret stage's variables (:data:`REGRET_DIMS`; :func:`regret_stage`'s dict).
+
+    The old variables are dropped first, so a grid-only Dataset or a file with
+    another regret stage takes the new one whole. ``config`` gives the grid's
+    ``gamma`` coordinate.
+    """
+    ds = ds.drop_vars([v for v in (*REGRET_DIMS, "regret_run", "regret_step", "gamma") if v in ds.variables])
     ds.attrs = {k: v for k, v in ds.attrs.items() if k != "checkpoint_key"}  # a new dict: the caller's stays as it was
-    ds = ds.assign(
-        final_regret=(("backend", "approximation", "regret_run"), regret),
-        regret_seconds=(("backend", "approximation"), seconds),
-    ).assign_coords(regret_run=np.arange(regret.shape[-1]))
-    return ds
+    ds = ds.assign({name: (REGRET_DIMS[name], value) for name, value in regret.items()})
+    coords = {"regret_run": np.arange(regret["final_regret"].shape[-1])}
+    if "explore_best_rate" in regret:
+        coords["regret_step"] = np.arange(regret["explore_best_rate"].shape[-1])
+    if "grid_regret" in regret:
+        coords["gamma"] = list(config.gamma_grid)
+    return ds.assign_coords(coords)
 
 
 def analysis_dataset(
     inputs: Inputs, reference: Reference, out: dict, metrics: dict, regret, instance, config: AnalysisConfig, timings: dict
 ):
-    """The analysis Dataset (analysis format, :data:`bandits.netcdf.FORMAT_VERSIONS`) from the stages' outputs."""
+    """The analysis Dataset (analysis format, :data:`bandits.netcdf.FORMAT_VERSIONS`) from the stages' outputs.
+
+    ``regret`` is :func:`regret_stage`'s dict, or None for the grid alone (the regret variables NaN, run 0 and no steps).
+    """
     from evaluation.results import package_versions
 
     states, model, n_out = inputs.states, inputs.spec.model, inputs.spec.n_outcomes
     run, ref = reference.run, reference.run.draws
-    regret, regret_seconds = regret
     n_states = states.contexts.shape[0]
     outcome_names = ["miss", "hit"] if model.binary else list(instance.label_names)
     dims4 = ("state", "arm", "backend", "approximation")
@@ -659,8 +750,11 @@ def analysis_dataset(
             "choice_agreement": (("state", "backend", "approximation"), metrics["choice_agreement"]),
             "rank_agreement": (("state", "backend", "approximation"), metrics["rank_agreement"]),
             "action_kl": (("state", "backend", "approximation"), metrics["action_kl"]),
-            "final_regret": (("backend", "approximation", "regret_run"), regret),
-            "regret_seconds": (("backend", "approximation"), regret_seconds),
+            "risk_ref": (("state", "arm"), reference.risk),
+            "ambiguity_ref": (("state", "arm"), reference.ambiguity),
+            **{f"{v}_refbelief": (("state", "arm", "approximation"), reference.on_reference[v]) for v in ("G", "risk", "ambiguity")},
+            "q_refbelief": (("state", "arm", "approximation", "outcome"), reference.on_reference["q"]),
+            **{f"calib_{m}": (("state", "arm", "backend"), out[f"calib_{m}"]) for m in COEFFICIENT_MEASURES if f"calib_{m}" in out},
             **kept,
         },
         coords={
@@ -671,7 +765,6 @@ def analysis_dataset(
             "backend": list(config.backends),
             "approximation": list(config.approximations),
             "outcome": outcome_names,
-            "regret_run": np.arange(regret.shape[-1]),
             **(
                 {
                     "chain": np.arange(ref.shape[2]),
@@ -686,9 +779,16 @@ def analysis_dataset(
     )
     if "ref_latent" in ds:
         ds = ds.drop_vars("coef")
+    if regret is None:
+        pairs = (len(config.backends), len(config.approximations))
+        regret = {"final_regret": np.full(pairs + (1,), np.nan), "regret_seconds": np.full(pairs, np.nan)}
+    ds = with_regret(ds, regret, config)
     ds["history_observed"].attrs["long_name"] = "labels seen at the arm before the state (rows with history_mask 1)"
     ds["relative_error"].attrs["long_name"] = "(G - G_ref) / |G_ref|, G_ref: MC over long NUTS draws"
     ds["action_kl"].attrs["long_name"] = "KL(softmax(-gamma G_ref) || softmax(-gamma G)) over arms"
+    ds["G_refbelief"].attrs["long_name"] = (
+        "each approximation's rule applied to the reference draws (G_refbelief - G_ref: the integral error)"
+    )
     ds.attrs.update(
         {
             "title": TITLE,

@@ -21,8 +21,8 @@ def add_parser(sub) -> None:
         "(Monte Carlo over long NUTS draws, checked by ArviZ r_hat and ESS): relative EFE error, rank agreement of "
         "the arms, agreement of the chosen arm, KL between the action distributions, and the regret when each pair "
         "drives the agent. Writes OUT/efe_analysis.nc (an ArviZ DataTree: posterior and sample_stats of the reference "
-        "NUTS draws, groups efe, efe_error, metrics, states), OUT/summary.md "
-        "and the figures.",
+        "NUTS draws, groups efe, efe_error, metrics, states, calibration, exploration, gamma_grid), OUT/summary.md, "
+        "the approximation study OUT/ANALYSIS.md (aif-cmab report --analysis) and the figures.",
     )
     efe.add_argument("--out", default="results/efe", help="folder to write (default: results/efe)")
     efe.add_argument("--scenario", default="dynamic", help="scenario of the trajectories and regret runs (default: dynamic)")
@@ -60,6 +60,13 @@ def add_parser(sub) -> None:
     )
     efe.add_argument("--regret-steps", type=int, default=None, help="steps of that experiment (default: 40; --full: 150)")
     efe.add_argument("--seed", type=int, default=0, help="PRNG seed (default: 0)")
+    efe.add_argument(
+        "--gammas",
+        default=None,
+        help="comma-separated precisions of the gamma grid: every pair is tuned on other draws over these and "
+        "evaluated at its best one (the approximation study's item 4; default: no grid; costs one regret run per "
+        "pair and gamma, plus one per pair)",
+    )
     preset = efe.add_mutually_exclusive_group()
     preset.add_argument(
         "--quick",
@@ -142,6 +149,16 @@ def handle(args) -> int:
         sizes["state_steps"] = tuple(int(s) for s in names(sizes["state_steps"]))
     except ValueError:
         raise ValueError(f"--state-steps must be comma-separated integers, got {sizes['state_steps']!r}") from None
+    if args.gammas is not None:
+        try:
+            sizes["gamma_grid"] = tuple(float(g) for g in names(args.gammas))
+        except ValueError:
+            raise ValueError(f"--gammas must be comma-separated numbers, got {args.gammas!r}") from None
+        if not sizes["gamma_grid"]:
+            raise ValueError("--gammas is empty: give the precisions of the grid, e.g. --gammas 5,10,30,100")
+        from evaluation.approximation_study.gamma_grid import check_gamma_grid
+
+        check_gamma_grid(sizes["gamma_grid"])
     if not sizes["state_steps"] or min(sizes["state_steps"]) < 1:
         raise ValueError(f"--state-steps must be steps >= 1 (a state after at least one decision), got {args.state_steps!r}")
     from evaluation.efe_analysis import AnalysisConfig, analyze_efe, summary_markdown, summary_table, write_analysis
@@ -177,6 +194,9 @@ def handle(args) -> int:
     figures = plot_all(ds, out)
     table = summary_table(ds).to_dataframe()
     write_text(out / "summary.md", summary_markdown(ds))
-    print(f"wrote {path}, {out / 'summary.md'} and {len(figures)} figures ({time.perf_counter() - t0:.1f} s)")
+    from evaluation.approximation_study.study_report import write_study
+
+    study = write_study(path, out / "ANALYSIS.md")
+    print(f"wrote {path}, {out / 'summary.md'}, {study} and {len(figures)} figures ({time.perf_counter() - t0:.1f} s)")
     print(table.round(3).to_string())
     return 0

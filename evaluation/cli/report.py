@@ -13,6 +13,21 @@ def add_parser(sub) -> None:
     )
     report.add_argument("results", nargs="?", default="results", help="folder with the results files (default: results)")
     report.add_argument(
+        "--analysis",
+        nargs="+",
+        default=None,
+        metavar="PATH",
+        help="instead: write the approximation study ANALYSIS.md and its figures beside each EFE analysis "
+        "(PATH: efe_analysis.nc, or the folder of aif-cmab analyze-efe that holds it); with several, also one "
+        "ANALYSIS.md across them (--out; default: in their common folder) with a row per condition",
+    )
+    report.add_argument(
+        "--backends", default=None, help="with --analysis: the back-ends the study keeps (comma-separated; default: all the file has)"
+    )
+    report.add_argument(
+        "--approximations", default=None, help="with --analysis: the approximations the study keeps (default: all the file has)"
+    )
+    report.add_argument(
         "--instance",
         default=None,
         help="instance file to summarise (default: the cached default instance when the results were "
@@ -23,10 +38,48 @@ def add_parser(sub) -> None:
     report.set_defaults(func=handle)
 
 
+def handle_analysis(args) -> int:
+    """``report --analysis``: the approximation study of each analysis file, and one across them when there are several."""
+    import os
+    from pathlib import Path
+
+    from bandits.files import check_input_path, check_output_path
+
+    paths = [Path(p) / "efe_analysis.nc" if Path(p).is_dir() else Path(p) for p in args.analysis]
+    for path in paths:
+        check_input_path(path, what="analysis file")
+    if len(set(p.resolve() for p in paths)) != len(paths):
+        raise ValueError("--analysis names the same analysis file twice")
+    single = len(paths) == 1
+    combined = Path(args.out) if args.out else Path(os.path.commonpath([p.resolve().parent for p in paths])) / "ANALYSIS.md"
+    for path in paths:
+        check_output_path(combined if single and args.out else path.parent / "ANALYSIS.md", what="--out")
+    if not single:
+        check_output_path(combined, what="--out")
+    from evaluation.approximation_study.study_report import select_pairs, write_conditions, write_study
+
+    def names(text):
+        return tuple(s.strip() for s in text.split(",") if s.strip()) if text else None
+
+    def select(ds):
+        return select_pairs(ds, names(args.backends), names(args.approximations))
+
+    written = [write_study(path, combined if single and args.out else None, select=select) for path in paths]
+    if not single:
+        written.append(write_conditions(paths, combined, select=select))
+    print("wrote " + ", ".join(map(str, written)))
+    return 0
+
+
 def handle(args) -> int:
     from pathlib import Path
 
     from bandits.files import check_input_path, check_output_path
+
+    if args.analysis is not None:
+        return handle_analysis(args)
+    if args.backends or args.approximations:
+        raise ValueError("--backends and --approximations select the pairs of an approximation study: use them with --analysis")
 
     check_output_path(args.out or Path(args.results) / "REPORT.md", what="--out")
     for name in ("stationary", "dynamic"):  # the two results the report reads, checked before anything loads
