@@ -14,8 +14,15 @@ from models.registry import _UNCHECKED
 
 
 def test_the_catalogue_equals_the_registered_models():
-    """Every field the CLI prints is the ArmModel's own, and no built-in is missing or extra."""
+    """Every field the CLI prints is the ArmModel's own, and no built-in is missing or extra.
+
+    A built-in is a model whose program lives in the ``models`` package: one left out of the catalogue would be
+    refused by ``aif-cmab run --model`` before the registry loads, so the two sets must be equal (models registered
+    by tests live elsewhere and are not counted).
+    """
     assert set(BUILTIN_MODELS) <= set(MODELS)
+    builtins = {name for name, model in MODELS.items() if model.program.__module__.split(".")[0] == "models"}
+    assert builtins == set(BUILTIN_MODELS), builtins ^ set(BUILTIN_MODELS)
     builtin = {name: MODELS[name] for name in BUILTIN_MODELS}
     assert tuple(BUILTIN_MODELS) == tuple(builtin)  # the listing's order is the registry's
     for name, info in BUILTIN_MODELS.items():

@@ -33,6 +33,10 @@ from models.layout import augment
 pytestmark = pytest.mark.slow  # long runs: make test runs them, make test-fast skips them
 
 BATCH = ("laplace-batch", "nuts", "vi", "smc")
+#: The models registered by the package itself (collected before any test registers its own), and those besides the
+#: paper's softmax arm, which its own tests cover: a new built-in model is tested here without editing this file.
+BUILTIN = available_models()
+OTHERS = [name for name in BUILTIN if name != "softmax_arm"]
 FAST = {
     "nuts": {"num_warmup": 20, "num_samples": 20, "max_tree_depth": 3},
     "vi": {"num_steps": 20},
@@ -44,7 +48,7 @@ FAST = {
 # --- the contract ------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", ["softmax_arm", "logistic_arm", "dirichlet_arm", "hierarchical_softmax"])
+@pytest.mark.parametrize("name", BUILTIN)
 def test_registered_models_pass_the_contract(name):
     assert name in available_models()
     check_model(get_model(name))
@@ -118,7 +122,7 @@ def test_unknown_model_and_online_laplace_refusal():
 
 
 @pytest.mark.parametrize("backend", BATCH)
-@pytest.mark.parametrize("name", ["logistic_arm", "dirichlet_arm", "hierarchical_softmax"])
+@pytest.mark.parametrize("name", OTHERS)
 def test_every_model_runs_with_every_batch_backend(name, backend):
     """Updates run; beliefs, EFE, Thompson draws and diagnostics are finite with the stated shapes.
 
@@ -152,7 +156,7 @@ def test_every_model_runs_with_every_batch_backend(name, backend):
     assert all(np.isfinite(float(v)) for v in info._asdict().values())
 
 
-@pytest.mark.parametrize("name", ["logistic_arm", "dirichlet_arm", "hierarchical_softmax"])
+@pytest.mark.parametrize("name", OTHERS)
 def test_models_run_through_the_runner_and_the_agent(name, tmp_path):
     """A tiny AIF experiment and an Agent that decides, observes, saves and loads exactly."""
     inst = synthetic_instance(0, n_arms=3, n_features=2, n_pixels=40)
