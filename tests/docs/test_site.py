@@ -10,6 +10,7 @@ Playwright through its executable path); screenshots go to ``docs/_build/screens
 import functools
 import http.server
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -78,6 +79,15 @@ def test_the_site_builds_runs_every_notebook_once_and_renders_in_chromium(site):
     for page in ("index.html", "api/backends.html", "notebooks/01_quickstart.html", "design.html"):
         html = (site / page).read_text()
         assert "cdn.jsdelivr" not in html and "unpkg.com" not in html and "googleapis" not in html, page
+    # the approximation study's pages, written from analysis files at the build (docs/conf.py), with their figures
+    from evaluation.approximation_study.study_report import CONDITIONS
+
+    assert "The approximation study across conditions" in (site / "study" / "index.html").read_text()
+    for condition in CONDITIONS:
+        html = (site / "study" / condition / "ANALYSIS.html").read_text()
+        assert "What the numbers support" in html, condition
+        images = re.findall(r'<img[^>]+src="([^"]+)"', html)
+        assert len(images) == 4 and all((site / "study" / condition / src).resolve().exists() for src in images), (condition, images)
 
     browser = chromium_path()
     if browser is None and os.environ.get("AIF_CMAB_REQUIRE_BROWSER") == "1":  # CI (.ci/run) never skips

@@ -278,7 +278,7 @@ def test_study_end_to_end_from_the_command_line(tmp_path, capsys):
 
     results = tmp_path / "results"
     results.mkdir()
-    ds[["G"]].to_netcdf(results / "efe_analysis.nc")  # a file that is not an analysis
+    xr.Dataset({"cumulative_regret": ("run", [1.0, 2.0])}).to_netcdf(results / "efe_analysis.nc")  # another kind of file
     old = tmp_path / "old"
     old.mkdir()
     from evaluation.efe_analysis import write_analysis
@@ -286,7 +286,7 @@ def test_study_end_to_end_from_the_command_line(tmp_path, capsys):
     write_analysis(ds.drop_vars(["G_refbelief", "risk_refbelief", "ambiguity_refbelief", "q_refbelief"]), old / "efe_analysis.nc")
     capsys.readouterr()
     for argv, message in (
-        (["report", "--analysis", str(results)], "not an aif-cmab EFE analysis"),
+        (["report", "--analysis", str(results)], "is an experiment results file"),
         (["report", "--analysis", str(old)], "written before the approximation study"),
         (["report", "--analysis", str(out), "--backends", "nuts"], "has no backend nuts"),
         (["report", "--analysis", str(out), "--approximations", "probit"], "has no approximation probit"),
