@@ -1,0 +1,138 @@
+"""Stage 1, trajectories: the decision states cut from real AIF runs, and what every later stage reads."""
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from bandits.policies import ActiveInference
+from evaluation.efe_analysis.config import BELIEF_DRAWS, AnalysisConfig
+from inference.arms import param_belief, starting_belief
+from inference.backends import backend_spec, default_backend
+from inference.belief import GaussianBelief
+from inference.history import History
+from models import code_outcome, code_preference, get_model
+
+
+class States(NamedTuple):
+    """Decision states taken along trajectories (leading axis: state)."""
+
+    histories: History  # fields (S, K, N, ...)
+    contexts: np.ndarray  # (S, K, C)
+    preference: np.ndarray  # (S, F)
+    run: np.ndarray  # (S,)
+    step: np.ndarray  # (S,)
+
+
+def collect_states(instance, scenario, config: AnalysisConfig) -> States:
+    """Run AIF (the model's default back-end) on ``scenario`` and cut the trajectories at ``config.state_steps``.
+
+    The histories hold the outcomes as the program sees them (hits and misses
+    of the target of their step for a binary model), and the preference is
+    over those outcomes.
+    """
+    from evaluation.runner import ExperimentConfig, run_experiment
+
+    n_steps = max(config.state_steps) + 1
+    preferences, targets = scenario.schedule(instance, n_steps)
+    model = get_model(config.model)
+    exp = ExperimentConfig(
+        n_runs=config.n_runs,
+        n_steps=n_steps,
+        mode=scenario.mode,
+        seed=config.seed,
+        prior_mean=scenario.prior_mean,
+        prior_var=scenario.prior_var,
+        backend=default_backend(model),
+        model=model.name,
+        model_options=config.model_options,
+    )
+    draws, results = run_experiment(instance, {"aif": ActiveInference(config.gamma)}, preferences, targets, exp, progress=False)
+    choice = results["aif"].choice
+    observed = np.asarray(code_outcome(model, jnp.asarray(results["aif"].outcome), jnp.asarray(targets)[None]))
+    contexts_all = np.asarray(draws.contexts)  # (R, T, K, C)
+    n_arms, n_features = contexts_all.shape[2:]
+    cap = max(config.state_steps)
+    rows = [(r, t) for r in range(config.n_runs) for t in config.state_steps]
+    ctx = np.zeros((len(rows), n_arms, cap, n_features))
+    out = np.zeros((len(rows), n_arms, cap), np.int32)
+    mask = np.zeros((len(rows), n_arms, cap), bool)
+    for i, (r, t) in enumerate(rows):
+        for k in range(n_arms):
+            past = np.flatnonzero(choice[r, :t] == k)
+            ctx[i, k, : len(past)] = contexts_all[r, past, k]
+            out[i, k, : len(past)] = observed[r, past]
+            mask[i, k, : len(past)] = True
+    history = History(jnp.asarray(ctx), jnp.asarray(out), jnp.asarray(mask), jnp.asarray(mask.sum(-1), jnp.int32))
+    return States(
+        history,
+        np.stack([contexts_all[r, t] for r, t in rows]),
+        np.stack([np.asarray(code_preference(model, jnp.asarray(preferences[t]), int(targets[t]))) for _, t in rows]),
+        np.array([r for r, _ in rows]),
+        np.array([t for _, t in rows]),
+    )
+
+
+def map_states(fn, histories: History, key):
+    """``fn(key, history_of_one_arm)`` vmapped over (state, arm)."""
+    n_states, n_arms = histories.count.shape
+    keys = jax.random.split(key, n_states * n_arms).reshape(n_states, n_arms, -1)
+    return jax.jit(jax.vmap(jax.vmap(fn)))(keys, histories)
+
+
+def analysis_spec(
+    config: AnalysisConfig, backend: str, n_features: int, n_labels: int, capacity: int, prior_mean: float, prior_var: float, dtype=None
+):
+    """The :class:`~inference.backends.BackendSpec` of ``backend`` for the analysis' model (:func:`inference.backends.backend_spec`)."""
+    model = get_model(config.model)
+    return backend_spec(
+        backend,
+        model=model,
+        n_features=n_features,
+        n_outcomes=model.n_model_outcomes(n_labels),
+        capacity=capacity,
+        prior_mean=prior_mean,
+        prior_var=prior_var,
+        model_options=config.model_options,
+        dtype=dtype,
+    )
+
+
+def latent_belief(spec, key, dtype):
+    """``belief -> what the policies see`` for the analysis' model: the belief itself, or each arm's parameter
+    from ``BELIEF_DRAWS`` draws ``eps`` of ``key`` (:func:`inference.arms.param_belief`)."""
+    if spec.model.gaussian_prior:
+        return lambda belief: belief
+    to_belief = param_belief(spec.flat, spec.model)
+    eps = jax.random.normal(key, (BELIEF_DRAWS, spec.flat.dim), dtype)
+    return lambda belief: to_belief(belief, eps)
+
+
+class Inputs(NamedTuple):
+    """What every stage after the trajectories reads: the scenario, the states, the prior and the model's parts."""
+
+    scenario: Any
+    states: States
+    prior: GaussianBelief
+    spec: Any  # the BackendSpec of the reference (inference.backends.backend_spec)
+    to_belief: Callable
+    contexts: Array  # (S, K, C)
+    log_pref: Array  # (S, F)
+
+
+def analysis_inputs(instance, config: AnalysisConfig, key) -> Inputs:
+    """Stage 1, trajectories: the AIF runs whose states are analysed (:func:`collect_states`), and the model's prior."""
+    from evaluation.scenarios import get_scenario
+
+    scenario = get_scenario(config.scenario)
+    states = collect_states(instance, scenario, config)
+    dtype = states.histories.contexts.dtype
+    spec = analysis_spec(
+        config, "nuts", instance.n_features, instance.n_outcomes, max(config.state_steps), scenario.prior_mean, scenario.prior_var, dtype
+    )
+    prior, _ = starting_belief(spec.flat, spec.model, instance.n_features, spec.hyperparameters, dtype)
+    log_pref = jnp.log(jnp.asarray(states.preference, dtype))
+    return Inputs(scenario, states, prior, spec, latent_belief(spec, key, dtype), jnp.asarray(states.contexts, dtype), log_pref)
