@@ -30,7 +30,7 @@ FIND_PYTHON = for p in $(PYTHON) python3.12 python3.13 python3.14 python3 $$(ls 
 	  if command -v $$p >/dev/null 2>&1 && $$p -c 'import sys; sys.exit(sys.version_info < (3, 12))' >/dev/null 2>&1; then echo $$p; break; fi; \
 	done
 
-.PHONY: run test test-fast lint lock clean docs docs-serve analysis
+.PHONY: run test test-fast lint lock clean docs docs-serve analysis study-data
 
 $(BIN)/.installed: pyproject.toml
 	@py=$$($(FIND_PYTHON)); \
@@ -59,6 +59,10 @@ analysis: $(BIN)/.installed
 	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_PAIRS) --scenario evaluation/approximation_study/dynamic_prior1.toml --out $(STUDY)/prior1
 	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_PAIRS) --regret-steps $(OTHER_HORIZON) --out $(STUDY)/horizon
 	$(BIN)/aif-cmab report --analysis $(STUDY)/paper $(STUDY)/gamma $(STUDY)/prior1 $(STUDY)/horizon --out $(STUDY)/ANALYSIS.md
+
+# the analyses of make analysis, without the reference draws, into docs/study_data/ (what the docs build reads)
+study-data: $(BIN)/.installed
+	$(BIN)/python -m evaluation.approximation_study.study_report $(STUDY) docs/study_data
 
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest -n 2 --dist worksteal

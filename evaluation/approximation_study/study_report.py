@@ -106,8 +106,8 @@ def verdicts(ds: xr.Dataset, tables: dict, reference: tuple) -> list[dict]:
     out = []
     # (1) the exact EFE explores too much at this prior, gamma and horizon
     claim = (
-        "the exact EFE explores too much: the reference pair picks more new sites, puts more mass on unvisited sites "
-        "and has more regret than the paper's pair"
+        "the exact EFE explores too much: the reference pair picks more new sites (not chosen since the last change "
+        "of target) and has more regret than the paper's pair"
     )
     if _has(ds, reference) and _has(ds, PAPER_PAIR) and np.isfinite(ds["final_regret"].values).any():
         ref = {k: ds[k].sel(backend=reference[0], approximation=reference[1]) for k in ("explore_new_site_picks", "final_regret")}
@@ -123,11 +123,12 @@ def verdicts(ds: xr.Dataset, tables: dict, reference: tuple) -> list[dict]:
         )
         numbers = (
             f"reference minus paper, paired over {int(n)} runs: new-site picks {_pm(new_m, new_se, signed=True)}, "
-            f"final regret {_pm(reg_m, reg_se, signed=True)}; mean mass on unvisited sites {mass:+.3f}"
+            f"final regret {_pm(reg_m, reg_se, signed=True)}; mean q(a) mass on never-chosen sites {mass:+.3f} "
+            "(a curve averaged over runs, so without a standard error: not part of the verdict)"
         )
         if not (np.isfinite(new_se) and np.isfinite(reg_se)):
             verdict = "not judged (fewer than two regret runs)"
-        elif new_m > Z * new_se and reg_m > Z * reg_se and mass > 0:
+        elif new_m > Z * new_se and reg_m > Z * reg_se:
             verdict = "supported"
         elif new_m < -Z * new_se or reg_m < -Z * reg_se:
             verdict = "contradicted"
@@ -589,3 +590,37 @@ def write_study_pages(analyses: dict, folder) -> Path:
     write_conditions([folder / name / "efe_analysis.nc" for name in pages], index, files=list(analyses.values()))
     toctree = "\n".join(["", "```{toctree}", ":hidden:", "", *[f"{name}/ANALYSIS" for name in pages], "```", ""])
     return write_text(index, "(study)=\n" + index.read_text() + toctree)
+
+
+#: Variables a study does not read, left out of the analyses committed for the docs (:func:`strip_for_docs`).
+DOCS_DROPPED = ("history_context", "context")
+
+
+def strip_for_docs(analysis_path, out) -> Path:
+    """A copy of an analysis file without what the study does not read: the reference draws (``posterior``,
+    ``sample_stats``) and the histories' contexts (:data:`DOCS_DROPPED`); ``make study-data`` writes
+    ``docs/study_data/`` with it. The study written from the copy equals the study of the original."""
+    from evaluation.efe_analysis import open_analysis, write_analysis
+
+    ds = open_analysis(analysis_path)
+    ds = ds.drop_vars([v for v in ds.data_vars if v.startswith("ref_")] + [v for v in DOCS_DROPPED if v in ds])
+    ds = ds.drop_dims([d for d in ("chain", "draw", "feature") if d in ds.dims])
+    return write_analysis(ds, out)
+
+
+def main(argv=None) -> int:
+    """``python -m evaluation.approximation_study.study_report STUDY OUT``: :func:`strip_for_docs` of each of
+    :data:`CONDITIONS` in the folder STUDY (``make analysis``'s) into ``OUT/<condition>.nc``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("study", help="folder of make analysis (results/study)")
+    parser.add_argument("out", help="folder to write (docs/study_data)")
+    args = parser.parse_args(argv)
+    for condition in CONDITIONS:
+        print(strip_for_docs(Path(args.study) / condition / "efe_analysis.nc", Path(args.out) / f"{condition}.nc"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
