@@ -62,7 +62,7 @@ analysis: $(BIN)/.installed
 
 # the analyses of make analysis, without the reference draws, into docs/study_data/ (what the docs build reads)
 study-data: $(BIN)/.installed
-	$(BIN)/python -m evaluation.approximation_study.study_report $(STUDY) docs/study_data
+	$(BIN)/python -m evaluation.approximation_study.docs_data $(STUDY) docs/study_data
 
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest -n 2 --dist worksteal

@@ -14,6 +14,13 @@ One algorithm per module, each reading the arrays of an EFE analysis
   entropy, mass on unvisited sites);
 - :mod:`~evaluation.approximation_study.gamma_grid`: each pair's regret over a
   grid of precisions, tuned on other draws, evaluated on the analysis' draws;
+- :mod:`~evaluation.approximation_study.summary` and
+  :mod:`~evaluation.approximation_study.figures`: its tables and figures;
+- :mod:`~evaluation.approximation_study.verdicts`: the conditions and the verdicts
+  on the proposed mechanism;
 - :mod:`~evaluation.approximation_study.study_report`: ``ANALYSIS.md`` and its
-  figures, every number read from a variable of the analysis file.
+  figures, every number read from a variable of the analysis file
+  (:mod:`~evaluation.approximation_study.text` formats the numbers);
+- :mod:`~evaluation.approximation_study.docs_data`: the analyses committed for the
+  docs site.
 """

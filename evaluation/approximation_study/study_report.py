@@ -8,7 +8,6 @@ report states the conditions (prior, gamma, horizon, instance) it holds
 under.
 """
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -18,175 +17,13 @@ from evaluation.approximation_study.decomposition import TERMS, check_decomposab
 from evaluation.approximation_study.exploration import CURVES, PER_RUN
 from evaluation.approximation_study.figures import plot_study
 from evaluation.approximation_study.summary import study_tables
-
-#: The paper's pair: online Laplace belief, Laplace EFE.
-PAPER_PAIR = ("laplace", "laplace")
+from evaluation.approximation_study.text import has_pair, interval, markdown_table, mean_se, number
+from evaluation.approximation_study.verdicts import PAPER_PAIR, Z, conditions, verdicts
 
 #: The analyses of ``make analysis`` (folders of results/study/), in the order the study's table shows them.
 CONDITIONS = ("paper", "gamma", "prior1", "horizon")
 
-#: A difference counts as shown when it is this many standard errors from zero.
-Z = 2.0
-
 TERM_NAMES = {"G": "G", "risk": "risk", "ambiguity": "ambiguity", "info_gain": "info gain"}
-
-
-def _f(x, digits=3) -> str:
-    x = float(x)
-    return "n/a" if not np.isfinite(x) else f"{x:.{digits}f}"
-
-
-def _pm(mean, se, digits=2, signed=False) -> str:
-    sign = "+" if signed else ""
-    mean, se = float(mean), float(se)
-    if not np.isfinite(mean):
-        return "n/a"
-    return f"{mean:{sign}.{digits}f} ± {se:.{digits}f}" if np.isfinite(se) else f"{mean:{sign}.{digits}f}"
-
-
-def _ci(mean, se, digits=2) -> str:
-    """``mean [lo, hi]``: the normal 95 % interval ``mean +- 1.96 se`` (the mean alone when se is undefined)."""
-    mean, se = float(mean), float(se)
-    if not np.isfinite(mean):
-        return "n/a"
-    if not np.isfinite(se):
-        return f"{mean:+.{digits}f}"
-    return f"{mean:+.{digits}f} [{mean - 1.96 * se:+.{digits}f}, {mean + 1.96 * se:+.{digits}f}]"
-
-
-def _table(rows, header) -> str:
-    from evaluation.report import markdown_table
-
-    return markdown_table(rows, header)
-
-
-def _cells(value: xr.DataArray, where) -> tuple[float, float, int]:
-    """Mean, standard error (cells taken as independent) and count of ``value`` over the cells where ``where``."""
-    v = value.where(where).values.ravel()
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return np.nan, np.nan, 0
-    return float(v.mean()), float(v.std(ddof=1) / np.sqrt(v.size)) if v.size > 1 else np.nan, int(v.size)
-
-
-def _has(ds, pair) -> bool:
-    return pair[0] in ds["backend"].values and pair[1] in ds["approximation"].values
-
-
-def conditions(ds: xr.Dataset) -> dict:
-    """The conditions the study holds under, from the file's attributes."""
-    from evaluation.scenarios import get_scenario
-
-    config = json.loads(ds.attrs["config"])
-    scenario = get_scenario(config["scenario"])
-    provenance = json.loads(ds.attrs.get("instance_provenance", "{}"))
-    return {
-        "scenario": config["scenario"],
-        "model": config.get("model", "softmax_arm"),
-        "prior": f"N({scenario.prior_mean:g}, {scenario.prior_var:g} I)",
-        "gamma": config["gamma"],
-        "horizon": config["regret_steps"],
-        "regret_runs": config["regret_runs"],
-        "states": ds.sizes["state"],
-        "arms": ds.sizes["arm"],
-        "state_steps": config["state_steps"],
-        "reference": f"{config['reference_chains']} x {config['reference_draws']} NUTS draws per (state, arm)",
-        "n_samples": config["n_samples"],
-        "gamma_grid": config.get("gamma_grid", []),
-        "instance": provenance.get("name") or provenance.get("source") or "see instance_provenance",
-    }
-
-
-def verdicts(ds: xr.Dataset, tables: dict, reference: tuple) -> list[dict]:
-    """The three parts of the proposed mechanism, each with its numbers and a verdict."""
-    from evaluation.approximation_study.decomposition import decompose
-
-    parts = decompose(ds)
-    visited = ds["n_obs"] > 0
-    out = []
-    # (1) the exact EFE explores too much at this prior, gamma and horizon
-    claim = (
-        "the exact EFE explores too much: the reference pair picks more new sites (not chosen since the last change "
-        "of target) and has more regret than the paper's pair"
-    )
-    if _has(ds, reference) and _has(ds, PAPER_PAIR) and np.isfinite(ds["final_regret"].values).any():
-        ref = {k: ds[k].sel(backend=reference[0], approximation=reference[1]) for k in ("explore_new_site_picks", "final_regret")}
-        pap = {k: ds[k].sel(backend=PAPER_PAIR[0], approximation=PAPER_PAIR[1]) for k in ("explore_new_site_picks", "final_regret")}
-        d_new = ref["explore_new_site_picks"] - pap["explore_new_site_picks"]
-        d_reg = ref["final_regret"] - pap["final_regret"]
-        n = d_new.count("regret_run")
-        new_m, new_se = float(d_new.mean()), float(d_new.std(ddof=1) / np.sqrt(n)) if n > 1 else np.nan
-        reg_m, reg_se = float(d_reg.mean()), float(d_reg.std(ddof=1) / np.sqrt(n)) if n > 1 else np.nan
-        mass = float(
-            ds["explore_unvisited_mass"].sel(backend=reference[0], approximation=reference[1]).mean()
-            - ds["explore_unvisited_mass"].sel(backend=PAPER_PAIR[0], approximation=PAPER_PAIR[1]).mean()
-        )
-        numbers = (
-            f"reference minus paper, paired over {int(n)} runs: new-site picks {_pm(new_m, new_se, signed=True)}, "
-            f"final regret {_pm(reg_m, reg_se, signed=True)}; mean q(a) mass on never-chosen sites {mass:+.3f} "
-            "(a curve averaged over runs, so without a standard error: not part of the verdict)"
-        )
-        if not (np.isfinite(new_se) and np.isfinite(reg_se)):
-            verdict = "not judged (fewer than two regret runs)"
-        elif new_m > Z * new_se and reg_m > Z * reg_se:
-            verdict = "supported"
-        elif new_m < -Z * new_se or reg_m < -Z * reg_se:
-            verdict = "contradicted"
-        else:
-            verdict = "not shown (differences within 2 se)"
-    else:
-        numbers, verdict = "", f"not judged (needs the pairs {'+'.join(reference)} and {'+'.join(PAPER_PAIR)} with regret runs)"
-    out.append({"claim": claim, "numbers": numbers, "verdict": verdict})
-    # (2) the Laplace integral over-estimates the ambiguity of unvisited arms, so it damps their exploration
-    claim = (
-        "the Laplace integral over-estimates the ambiguity of unvisited arms (integral error of the ambiguity > 0 there), "
-        "and so damps exploration (the paper's pair disfavours unvisited arms more than the reference EFE)"
-    )
-    if "laplace" in ds["approximation"].values and (~visited).any():
-        amb = parts["ambiguity_integral"].sel(approximation="laplace")
-        m, se, n = _cells(amb, ~visited)
-        gap = tables["unvisited_gap"]
-        if _has(ds, PAPER_PAIR):
-            g, g_se = (float(gap[v].sel(backend=PAPER_PAIR[0], approximation=PAPER_PAIR[1])) for v in ("gap", "gap_se"))
-        else:
-            g, g_se = np.nan, np.nan
-        numbers = (
-            f"ambiguity integral error of laplace at {n} unvisited arms {_pm(m, se, 3, True)} nats; "
-            f"unvisited-visited G gap of {'+'.join(PAPER_PAIR)} minus the reference's {_pm(g, g_se, 3, True)} nats "
-            f"over {int(gap['n_states'])} states"
-        )
-        if not np.isfinite(se):
-            verdict = "not judged (too few unvisited arms)"
-        elif m > Z * se and (not np.isfinite(g_se) or g > Z * g_se):
-            verdict = "supported"
-        elif m < -Z * se or (np.isfinite(g_se) and g < -Z * g_se):
-            verdict = "contradicted"
-        else:
-            verdict = "not shown (within 2 se)"
-    else:
-        numbers, verdict = "", "not judged (no laplace approximation, or no unvisited arm among the states)"
-    out.append({"claim": claim, "numbers": numbers, "verdict": verdict})
-    # (3) a Laplace belief's flatter predictive inflates Monte Carlo's information gain
-    claim = (
-        "a Laplace belief's flatter predictive inflates Monte Carlo's information gain at visited arms "
-        "(belief error of the information gain of laplace + mc > 0)"
-    )
-    if _has(ds, ("laplace", "mc")) and visited.any():
-        ig = parts["info_gain_belief"].sel(backend="laplace", approximation="mc")
-        m, se, n = _cells(ig, visited)
-        numbers = f"information-gain belief error of laplace + mc at {n} visited arms {_pm(m, se, 3, True)} nats"
-        if not np.isfinite(se):
-            verdict = "not judged (too few visited arms)"
-        elif m > Z * se:
-            verdict = "supported"
-        elif m < -Z * se:
-            verdict = "contradicted"
-        else:
-            verdict = "not shown (within 2 se)"
-    else:
-        numbers, verdict = "", "not judged (no laplace + mc pair, or no visited arm)"
-    out.append({"claim": claim, "numbers": numbers, "verdict": verdict})
-    return out
 
 
 def _decomposition_section(ds, tables) -> list[str]:
@@ -215,11 +52,11 @@ def _decomposition_section(ds, tables) -> list[str]:
                 for term in TERMS:
                     sel = dict(visited=flag, backend=b, approximation=a)
                     row.append(
-                        f"{_f(dec[f'abs_{term}_total'].sel(sel))} = {_f(dec[f'abs_{term}_belief'].sel(sel))} / "
-                        f"{_f(dec[f'abs_{term}_integral'].sel(visited=flag, approximation=a))}"
+                        f"{number(dec[f'abs_{term}_total'].sel(sel))} = {number(dec[f'abs_{term}_belief'].sel(sel))} / "
+                        f"{number(dec[f'abs_{term}_integral'].sel(visited=flag, approximation=a))}"
                     )
                 rows.append(row)
-        lines.append(_table(rows, ["back-end", "approximation"] + [f"{TERM_NAMES[t]}: total = belief / integral" for t in TERMS]))
+        lines.append(markdown_table(rows, ["back-end", "approximation"] + [f"{TERM_NAMES[t]}: total = belief / integral" for t in TERMS]))
     lines += [
         "",
         "(The three columns are means of absolute values, so total is not the sum of the two parts; the signed parts "
@@ -251,10 +88,10 @@ def _calibration_section(ds, tables) -> list[str]:
                     continue
                 rows.append(
                     [b, nb, int(c["n_arms"])]
-                    + [_f(c[v]) for v in ("calib_sd_ratio_coef", "calib_sd_ratio_logit", "calib_coverage_50", "calib_coverage_90")]
+                    + [number(c[v]) for v in ("calib_sd_ratio_coef", "calib_sd_ratio_logit", "calib_coverage_50", "calib_coverage_90")]
                 )
         lines.append(
-            _table(
+            markdown_table(
                 rows,
                 [
                     "back-end",
@@ -275,15 +112,14 @@ def _calibration_section(ds, tables) -> list[str]:
             row = [b, a]
             for nb in cal["n_bin"].values:
                 cc = c.sel(n_bin=nb)
-                row.append(
-                    "" if int(cc["n_arms"]) == 0 else f"{_f(cc['predictive_tv'])} ({_f(cc['unseen_mass'])} vs {_f(cc['unseen_mass_ref'])})"
-                )
+                tv, unseen, unseen_ref = (number(cc[v]) for v in ("predictive_tv", "unseen_mass", "unseen_mass_ref"))
+                row.append("" if int(cc["n_arms"]) == 0 else f"{tv} ({unseen} vs {unseen_ref})")
             rows.append(row)
     lines += [
         "Predictive distance TV(q(o), q_ref(o)) per pair and observation count; in brackets the mass the pair gives to "
         "labels never seen at the arm, against the reference's.",
         "",
-        _table(rows, ["back-end", "approximation"] + [f"n {nb}" for nb in cal["n_bin"].values]),
+        markdown_table(rows, ["back-end", "approximation"] + [f"n {nb}" for nb in cal["n_bin"].values]),
         "",
         "Sources: `q`, `q_ref`, `history_observed`, `history_mask`, `n_obs`.",
         "",
@@ -302,9 +138,10 @@ def _exploration_section(ds, tables) -> list[str]:
     for b in ds["backend"].values:
         for a in ds["approximation"].values:
             e = ex.sel(backend=b, approximation=a)
-            rows.append([b, a] + [_pm(e[m], e[f"{m}_se"], 2 if m != "best_share" else 3) for m in PER_RUN] + [_f(e[m]) for m in CURVES])
+            per_run = [mean_se(e[m], e[f"{m}_se"], 2 if m != "best_share" else 3) for m in PER_RUN]
+            rows.append([b, a] + per_run + [number(e[m]) for m in CURVES])
     lines += [
-        _table(
+        markdown_table(
             rows,
             [
                 "back-end",
@@ -333,26 +170,26 @@ def _regret_section(ds, tables, reference) -> list[str]:
     lines = ["## 4. Regret at the paper's gamma and at each pair's best gamma", ""]
     if not np.isfinite(r["mean"].values).any():
         return lines + ["No regret runs in this analysis (regret_runs = 0).", ""]
-    has_ref = _has(ds, reference)
+    has_ref = has_pair(ds, reference)
     grid = tables.get("best_gamma")
     rows = []
     for b in ds["backend"].values:
         for a in ds["approximation"].values:
             rr = r.sel(backend=b, approximation=a)
-            row = [b, a, _pm(rr["mean"], rr["se"]), _ci(rr["diff"], rr["diff_se"]) if has_ref else "n/a"]
+            row = [b, a, mean_se(rr["mean"], rr["se"]), interval(rr["diff"], rr["diff_se"]) if has_ref else "n/a"]
             if grid is not None:
                 g = grid.sel(backend=b, approximation=a)
                 row += [
                     f"{float(g['best_gamma']):g}",
-                    _pm(g["mean"], g["se"]),
-                    _ci(g["diff"], g["diff_se"]) if has_ref else "n/a",
+                    mean_se(g["mean"], g["se"]),
+                    interval(g["diff"], g["diff_se"]) if has_ref else "n/a",
                 ]
             rows.append(row)
     header = ["back-end", "approximation", f"final regret, gamma {cond['gamma']:g}", f"Δ vs {'+'.join(reference)}"]
     if grid is not None:
         header += ["best gamma (tuning draws)", "final regret at best gamma", f"Δ vs {'+'.join(reference)} at its best gamma"]
     lines += [
-        _table(rows, header),
+        markdown_table(rows, header),
         "",
         f"Final cumulative pseudo-regret after {cond['horizon']} steps, {cond['regret_runs']} runs, mean ± se; Δ: the paired "
         "difference run by run (every pair sees the same draws), mean [95 % interval, mean ± 1.96 se]. "
@@ -378,7 +215,7 @@ def _regret_section(ds, tables, reference) -> list[str]:
         rho = spearmanr(order_main.values, order_best.values, nan_policy="omit").statistic
         lines += [
             f"Ranking: least regret at gamma {cond['gamma']:g} is {'+'.join(best_main)}, at each pair's best gamma {'+'.join(best_best)}; "
-            f"Spearman correlation of the two orders {_f(rho, 2)}.",
+            f"Spearman correlation of the two orders {number(rho, 2)}.",
             "",
         ]
     return lines
@@ -400,7 +237,7 @@ def study_markdown(ds: xr.Dataset, reference: tuple | None = None) -> str:
         "",
         "## Conditions",
         "",
-        _table(
+        markdown_table(
             [
                 ["scenario", cond["scenario"]],
                 ["model", cond["model"]],
@@ -502,14 +339,14 @@ def conditions_rows(paths, select=None, reference: tuple | None = None, start=".
         least = "+".join(mean["pair"].values[int(np.nanargmin(mean.values))]) if finite.any() else "n/a"
 
         def pair_regret(pair):
-            if not _has(ds, pair):
+            if not has_pair(ds, pair):
                 return "n/a"
             rr = r.sel(backend=pair[0], approximation=pair[1])
-            return _pm(rr["mean"], rr["se"])
+            return mean_se(rr["mean"], rr["se"])
 
-        if _has(ds, PAPER_PAIR) and _has(ds, reference):
+        if has_pair(ds, PAPER_PAIR) and has_pair(ds, reference):
             rr = r.sel(backend=PAPER_PAIR[0], approximation=PAPER_PAIR[1])
-            delta = _ci(rr["diff"], rr["diff_se"])
+            delta = interval(rr["diff"], rr["diff_se"])
         else:
             delta = "n/a"
         best = "none"
@@ -552,7 +389,7 @@ def write_conditions(paths, out, select=None, reference: tuple | None = None, fi
             "(1) the exact EFE explores too much; (2) the Laplace integral over-estimates the ambiguity of unvisited "
             "arms and damps their exploration; (3) a Laplace belief inflates Monte Carlo's information gain.",
             "",
-            _table(
+            markdown_table(
                 rows,
                 [
                     "analysis",
@@ -590,37 +427,3 @@ def write_study_pages(analyses: dict, folder) -> Path:
     write_conditions([folder / name / "efe_analysis.nc" for name in pages], index, files=list(analyses.values()))
     toctree = "\n".join(["", "```{toctree}", ":hidden:", "", *[f"{name}/ANALYSIS" for name in pages], "```", ""])
     return write_text(index, "(study)=\n" + index.read_text() + toctree)
-
-
-#: Variables a study does not read, left out of the analyses committed for the docs (:func:`strip_for_docs`).
-DOCS_DROPPED = ("history_context", "context")
-
-
-def strip_for_docs(analysis_path, out) -> Path:
-    """A copy of an analysis file without what the study does not read: the reference draws (``posterior``,
-    ``sample_stats``) and the histories' contexts (:data:`DOCS_DROPPED`); ``make study-data`` writes
-    ``docs/study_data/`` with it. The study written from the copy equals the study of the original."""
-    from evaluation.efe_analysis import open_analysis, write_analysis
-
-    ds = open_analysis(analysis_path)
-    ds = ds.drop_vars([v for v in ds.data_vars if v.startswith("ref_")] + [v for v in DOCS_DROPPED if v in ds])
-    ds = ds.drop_dims([d for d in ("chain", "draw", "feature") if d in ds.dims])
-    return write_analysis(ds, out)
-
-
-def main(argv=None) -> int:
-    """``python -m evaluation.approximation_study.study_report STUDY OUT``: :func:`strip_for_docs` of each of
-    :data:`CONDITIONS` in the folder STUDY (``make analysis``'s) into ``OUT/<condition>.nc``."""
-    import argparse
-
-    parser = argparse.ArgumentParser(description=main.__doc__)
-    parser.add_argument("study", help="folder of make analysis (results/study)")
-    parser.add_argument("out", help="folder to write (docs/study_data)")
-    args = parser.parse_args(argv)
-    for condition in CONDITIONS:
-        print(strip_for_docs(Path(args.study) / condition / "efe_analysis.nc", Path(args.out) / f"{condition}.nc"))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

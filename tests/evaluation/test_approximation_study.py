@@ -269,7 +269,8 @@ def test_study_end_to_end_from_the_command_line(tmp_path, capsys):
     assert "## 5. What the numbers support" in text and text.count("*Verdict:*") == 3
     assert json.loads(ds.attrs["config"])["gamma_grid"] == [10.0, 30.0]
 
-    from evaluation.approximation_study.study_report import strip_for_docs, write_study
+    from evaluation.approximation_study.docs_data import strip_for_docs
+    from evaluation.approximation_study.study_report import write_study
 
     stripped = strip_for_docs(out / "efe_analysis.nc", tmp_path / "docs" / "a.nc")  # what docs/study_data holds
     assert stripped.stat().st_size < (out / "efe_analysis.nc").stat().st_size
