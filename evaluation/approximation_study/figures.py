@@ -11,6 +11,17 @@ from evaluation.approximation_study.decomposition import TERMS
 TERM_TITLES = {"G": "G", "risk": "risk", "ambiguity": "ambiguity", "info_gain": "information gain"}
 
 
+#: Line styles by back-end (colours by approximation), so 25 pairs stay legible.
+STYLES = ("-", "--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)))
+
+
+def _style(ds, backend, approximation) -> dict:
+    """Colour by approximation, line style by back-end."""
+    i = [str(b) for b in ds["backend"].values].index(str(backend))
+    j = [str(a) for a in ds["approximation"].values].index(str(approximation))
+    return {"color": f"C{j}", "linestyle": STYLES[i % len(STYLES)]}
+
+
 def _pairs(ds):
     return [(str(b), str(a)) for b in ds["backend"].values for a in ds["approximation"].values]
 
@@ -65,17 +76,20 @@ def plot_calibration(tables, ds, path):
 
 
 def plot_exploration(ds, path, window: int = 5):
-    """Best-site rate, q(a)'s entropy and the mass on unvisited sites over the steps, per pair (moving mean)."""
-    fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
+    """Best-site rate, q(a)'s entropy and the mass on unvisited sites over the steps, per pair (moving mean;
+    colour: approximation, line style: back-end)."""
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
     kernel = np.ones(window) / window
     for b, a in _pairs(ds):
         for ax, var in zip(axes, ("explore_best_rate", "explore_action_entropy", "explore_unvisited_mass")):
             curve = ds[var].sel(backend=b, approximation=a).values
             smooth = np.convolve(curve, kernel, mode="valid") if curve.size >= window else curve
-            ax.plot(np.arange(smooth.size) + (curve.size - smooth.size), smooth, lw=1.2, label=f"{b} + {a}")
+            ax.plot(np.arange(smooth.size) + (curve.size - smooth.size), smooth, lw=1.2, label=f"{b} + {a}", **_style(ds, b, a))
             ax.set_title(var.removeprefix("explore_").replace("_", " "), fontsize=10)
             ax.set_xlabel("step")
     axes[0].legend(fontsize=6, ncol=2)
+    for ax in axes:
+        ax.grid(alpha=0.3)
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
     plt.close(fig)
@@ -107,7 +121,8 @@ def plot_regret(tables, ds, path):
         )
         tune = axes[0, 1]
         for b, a in pairs:
-            tune.plot(ds["gamma"].values, g["tuning"].sel(backend=b, approximation=a).values, marker=".", label=f"{b} + {a}")
+            curve = g["tuning"].sel(backend=b, approximation=a).values
+            tune.plot(ds["gamma"].values, curve, marker=".", label=f"{b} + {a}", **_style(ds, b, a))
         tune.set_xscale("log")
         tune.set_xlabel("gamma")
         tune.set_ylabel("mean final regret, tuning draws")
