@@ -6,6 +6,7 @@ API (numpydoc's validation makes a public name without a docstring a build error
 built site (sphinx-mathjax-offline: no CDN), and the pydata theme.
 """
 
+import contextlib
 import os
 import shutil
 import sys
@@ -113,7 +114,8 @@ def _build_study(app):
     committed = {c: DOCS / "study_data" / f"{c}.nc" for c in CONDITIONS}
     analyses = fresh if all(p.exists() for p in fresh.values()) else committed
     if all(p.exists() for p in analyses.values()):
-        write_study_pages(analyses, target)
+        with contextlib.chdir(ROOT):  # an older analysis names its scenario file relative to the root (make analysis)
+            write_study_pages(analyses, target)
     else:
         target.mkdir()
         (target / "index.md").write_text(

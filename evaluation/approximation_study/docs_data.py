@@ -3,6 +3,7 @@
 from pathlib import Path
 
 from evaluation.approximation_study.study_report import CONDITIONS
+from evaluation.approximation_study.verdicts import prior_of
 
 #: Variables a study does not read, left out of the analyses committed for the docs (:func:`strip_for_docs`).
 DOCS_DROPPED = ("history_context", "context")
@@ -17,6 +18,9 @@ def strip_for_docs(analysis_path, out) -> Path:
     ds = open_analysis(analysis_path)
     ds = ds.drop_vars([v for v in ds.data_vars if v.startswith("ref_")] + [v for v in DOCS_DROPPED if v in ds])
     ds = ds.drop_dims([d for d in ("chain", "draw", "feature") if d in ds.dims])
+    prior = prior_of(ds)  # an older analysis names its scenario only: the copy carries the prior itself
+    if prior is not None:
+        ds.attrs.update(prior_mean=prior[0], prior_var=prior[1])
     return write_analysis(ds, out)
 
 

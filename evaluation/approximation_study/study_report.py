@@ -230,7 +230,10 @@ def study_markdown(ds: xr.Dataset, reference: tuple | None = None) -> str:
     tables = study_tables(ds, reference)
     cond = conditions(ds)
     lines = [
-        "# The approximation study: why the EFE approximations rank as they do in regret",
+        f"# The approximation study: {cond['scenario'].rsplit('/', 1)[-1].removesuffix('.toml')}, prior {cond['prior']}, "
+        f"gamma {cond['gamma']:g}{' with a gamma grid' if cond['gamma_grid'] else ''}, {cond['horizon']} steps",
+        "",
+        "Why the EFE approximations rank as they do in regret.",
         "",
         "Written by `aif-cmab report --analysis` from the analysis file beside it; every number below is a reduction of a "
         "named variable of that file. Method: docs/design.md section 9.",

@@ -14,17 +14,37 @@ PAPER_PAIR = ("laplace", "laplace")
 Z = 2.0
 
 
-def conditions(ds: xr.Dataset) -> dict:
-    """The conditions the study holds under, from the file's attributes."""
+def prior_of(ds: xr.Dataset) -> tuple[float, float] | None:
+    """The analysis' prior ``(mean, var)``: its ``prior_mean`` / ``prior_var`` attributes, else its scenario's (None
+    when an older file names a scenario file that is not found from here)."""
     from evaluation.scenarios import get_scenario
 
+    if "prior_mean" in ds.attrs and "prior_var" in ds.attrs:
+        return float(ds.attrs["prior_mean"]), float(ds.attrs["prior_var"])
+    try:
+        scenario = get_scenario(json.loads(ds.attrs["config"])["scenario"])
+    except ValueError:
+        return None
+    return float(scenario.prior_mean), float(scenario.prior_var)
+
+
+def _instance_name(provenance: dict, n_arms: int) -> str:
+    """A line naming the instance: its scene's source (a built instance) and its number of sites."""
+    scene = provenance.get("scene")
+    source = scene.get("source") if isinstance(scene, dict) else None
+    source = source or provenance.get("name") or provenance.get("source")
+    return f"{source}, {n_arms} sites" if source else f"{n_arms} sites (the file's instance_provenance has no source)"
+
+
+def conditions(ds: xr.Dataset) -> dict:
+    """The conditions the study holds under, from the file's attributes."""
     config = json.loads(ds.attrs["config"])
-    scenario = get_scenario(config["scenario"])
+    prior = prior_of(ds)
     provenance = json.loads(ds.attrs.get("instance_provenance", "{}"))
     return {
         "scenario": config["scenario"],
         "model": config.get("model", "softmax_arm"),
-        "prior": f"N({scenario.prior_mean:g}, {scenario.prior_var:g} I)",
+        "prior": f"N({prior[0]:g}, {prior[1]:g} I)" if prior else f"unknown (scenario file {config['scenario']} not found)",
         "gamma": config["gamma"],
         "horizon": config["regret_steps"],
         "regret_runs": config["regret_runs"],
@@ -34,7 +54,7 @@ def conditions(ds: xr.Dataset) -> dict:
         "reference": f"{config['reference_chains']} x {config['reference_draws']} NUTS draws per (state, arm)",
         "n_samples": config["n_samples"],
         "gamma_grid": config.get("gamma_grid", []),
-        "instance": provenance.get("name") or provenance.get("source") or "see instance_provenance",
+        "instance": _instance_name(provenance, ds.sizes["arm"]),
     }
 
 

@@ -114,6 +114,8 @@ def analysis_dataset(
             "timings": json.dumps(timings),
             "versions": json.dumps(package_versions()),
             "instance_provenance": json.dumps(instance.provenance),
+            "prior_mean": float(inputs.scenario.prior_mean),  # the scenario's prior, so a reader needs no scenario file
+            "prior_var": float(inputs.scenario.prior_var),
         }
     )
     return ds
