@@ -9,8 +9,9 @@
 #            execute nothing). make docs-serve serves it on http://127.0.0.1:8000
 # make analysis  the approximation study (results/study/): analyze-efe at the paper's gamma with every pair, then the
 #            paper's and the reference's back-ends with a gamma grid, at another prior scale and at another horizon,
-#            and results/study/ANALYSIS.md across the four (default sizes: about an hour on 2 cores; FULL=1 at the
-#            paper's size: many hours). Each step keeps checkpoints, so an interrupted run resumes.
+#            and results/study/ANALYSIS.md across the four (default sizes: 43 minutes on 2 cores, measured; FULL=1 at
+#            the paper's size: many hours). Each step keeps checkpoints, so an interrupted run resumes.
+# make study-data  those analyses without their reference draws into docs/study_data/ (the docs' study pages)
 # make lock  refresh constraints.txt, the tested versions CI installs (make test CONSTRAINTS=constraints.txt)
 #
 # A Python >= 3.12 is needed (ArviZ 1.x and a current jax need it). The first one
