@@ -269,11 +269,13 @@ def bench_accuracy(
     reference_draws: int = 2000,
     backend_options: dict | None = None,
     progress: bool = False,
+    variants: dict | None = None,
 ) -> dict:
     """The accuracy table: per back-end and count, the measures averaged over arms and lanes (the module docstring).
 
     ``lanes_per_arm * len(arms)`` lanes run at once (100 by default, the runner's runs), of which
-    ``compared_lanes`` per arm are compared with the reference.
+    ``compared_lanes`` per arm are compared with the reference. ``variants`` (label -> ``(backend, options)``)
+    adds rows of other settings of a back-end against the same references (how a default is chosen).
     """
     if instance is None:
         from bandits.scene import default_instance
@@ -302,8 +304,9 @@ def bench_accuracy(
         },
         "backends": {},
     }
-    for name in backends:
-        options = dict((backend_options or {}).get(name, {}))
+    runs = [(name, name, dict((backend_options or {}).get(name, {}))) for name in backends]
+    runs += [(label, name, dict(options)) for label, (name, options) in (variants or {}).items()]
+    for label, name, options in runs:
         beliefs, timings, lanes = run_backend_lanes(name, options, histories, instance, lanes_per_arm=lanes_per_arm, counts=counts)
         rows = {}
         for n in counts:
@@ -334,9 +337,9 @@ def bench_accuracy(
                 "cov_error": float(np.mean([r["cov_error"] for r in flat])),
                 "draws": int(draws.shape[1]) if not gaussian else None,
             }
-        out["backends"][name] = {"options": options, "counts": rows, "timings": timings, "lanes": lanes}
+        out["backends"][label] = {"options": options, "counts": rows, "timings": timings, "lanes": lanes}
         if progress:
-            print("\n".join(_rows(name, out["backends"][name])), flush=True)
+            print("\n".join(_rows(label, out["backends"][label])), flush=True)
     return out
 
 

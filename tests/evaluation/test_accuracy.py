@@ -64,8 +64,15 @@ def test_bench_accuracy_runs_every_kind_of_back_end_on_a_small_instance():
         reference_chains=2,
         reference_draws=300,
         backend_options={"smc": {"num_particles": 64}},
+        variants={"smc, 32 particles": ("smc", {"num_particles": 32}), "laplace-batch again": ("laplace-batch", {})},
     )
     assert result["lanes"] == 6 and result["reference"]["max_rhat"] < 1.05
+    # a variant is a row of its own against the same references: the same settings give the same numbers
+    again, batch = result["backends"]["laplace-batch again"]["counts"], result["backends"]["laplace-batch"]["counts"]
+    for n in ("4", "12"):
+        for measure in ("mean_error_avg", "mean_error_max", "predictive_tv", "cov_error"):
+            np.testing.assert_allclose(again[n][measure], batch[n][measure], rtol=1e-10)
+    assert result["backends"]["smc, 32 particles"]["counts"]["12"]["draws"] == 32
     for name, entry in result["backends"].items():
         assert [t["capacity"] for t in entry["timings"]] == [12, 12], name  # the runner's bucket, at most the largest count
         for row in entry["counts"].values():
@@ -76,4 +83,4 @@ def test_bench_accuracy_runs_every_kind_of_back_end_on_a_small_instance():
     assert result["backends"]["laplace"]["counts"]["12"]["draws"] is None  # a Gaussian belief: no floor
     assert "smc" in accuracy_verdicts(result)
     table = format_accuracy(result)
-    assert "laplace-batch" in table and "smc: mean_error_max <= 0.25" in table
+    assert "laplace-batch" in table and "smc: mean_error_max <= 0.25" in table and "smc, 32 particles" in table
