@@ -167,14 +167,34 @@ def fit_guide(
     num_particles: int,
     learning_rate: float,
     rank: int = 4,
+    scale_learning_rate: float | None = None,
 ):
-    """``num_steps`` SVI steps on ``history`` from ``params``; returns the new parameters and the losses."""
+    """``num_steps`` SVI steps on ``history`` from ``params``; returns the new parameters and the losses.
+
+    The guide's location parameters (``*_loc``) take Adam at ``learning_rate``, its scale parameters (the
+    Cholesky factor, the scales, the low-rank factor) at ``scale_learning_rate`` (None: the same; 0: held where
+    they start, optax's ``set_to_zero``), by ``optax.multi_transform``.
+    """
     guide = _make_guide(kind, flat.model, rank)
-    svi = SVI(flat.model, guide, optax_to_numpyro(optax.adam(learning_rate)), Trace_ELBO(num_particles=num_particles))
+    svi = SVI(
+        flat.model, guide, optax_to_numpyro(guide_optimizer(learning_rate, scale_learning_rate)), Trace_ELBO(num_particles=num_particles)
+    )
     args, kwargs = (history.contexts, history.outcomes), {"mask": history.mask, "arms": history.arms}
     state = svi.init(key, *args, init_params=params, **kwargs)
     state, losses = jax.lax.scan(lambda s, _: svi.update(s, *args, **kwargs), state, None, length=num_steps)
     return svi.get_params(state), losses
+
+
+def guide_optimizer(learning_rate: float, scale_learning_rate: float | None = None):
+    """Adam at ``learning_rate`` for the guide's locations and at ``scale_learning_rate`` for its scales (see :func:`fit_guide`)."""
+    if scale_learning_rate is None or scale_learning_rate == learning_rate:
+        return optax.adam(learning_rate)
+    scale = optax.set_to_zero() if scale_learning_rate == 0 else optax.adam(scale_learning_rate)
+
+    def labels(params):
+        return {name: "loc" if name.endswith("_loc") else "scale" for name in params}
+
+    return optax.multi_transform({"loc": optax.adam(learning_rate), "scale": scale}, labels)
 
 
 def svi(
@@ -187,6 +207,7 @@ def svi(
     rank: int = 4,
     contrast: bool | None = None,
     start: str = "laplace",
+    scale_learning_rate: float | None = None,
 ) -> Backend:
     """The SVI back-end over ``spec.flat`` with room for ``spec.capacity`` observations per arm.
 
@@ -207,6 +228,9 @@ def svi(
         (:mod:`inference.coordinates`); the default takes them where the model allows.
     start : {"laplace", "previous"}
         Where each update's fit starts: the Laplace approximation of the same posterior, or the previous guide.
+    scale_learning_rate : float, optional
+        Adam's learning rate for the guide's scale parameters (None: ``learning_rate``; 0: the scales stay where
+        each fit starts, so with ``start="laplace"`` the covariance is the Laplace's and only the mean is fitted).
 
     Raises
     ------
@@ -219,6 +243,8 @@ def svi(
         raise ValueError(f"unknown guide {guide!r}; choose one of {', '.join(GUIDES)}")
     if min(num_steps, num_particles, rank) < 1 or not learning_rate > 0:
         raise ValueError("num_steps, num_particles, rank and learning_rate must be positive")
+    if scale_learning_rate is not None and not scale_learning_rate >= 0:
+        raise ValueError(f"vi: scale_learning_rate must be >= 0 (0 holds the scales), got {scale_learning_rate}")
     if start not in STARTS:
         raise ValueError(f"vi: unknown start {start!r}; choose one of {', '.join(STARTS)}")
     coords = coordinates(spec, contrast, "vi")
@@ -242,7 +268,16 @@ def svi(
         hist = append(state.history, context, outcome, arm)
         params = laplace_start(state.params, hist) if start == "laplace" else state.params
         params, losses = fit_guide(
-            target, guide, key, hist, params, num_steps=num_steps, num_particles=num_particles, learning_rate=learning_rate, rank=rank
+            target,
+            guide,
+            key,
+            hist,
+            params,
+            num_steps=num_steps,
+            num_particles=num_particles,
+            learning_rate=learning_rate,
+            rank=rank,
+            scale_learning_rate=scale_learning_rate,
         )
         params = jax.tree.map(lambda new, old: new.astype(old.dtype), params, state.params)
         return SviState(hist, params), SviInfo(jnp.mean(losses[-10:]).astype(state.history.contexts.dtype))

@@ -293,3 +293,20 @@ def test_agent_with_a_batch_backend_decides_saves_and_loads(backend, tmp_path, d
     for a, b in zip(jax.tree.leaves(agent.state), jax.tree.leaves(back.state)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert back.backend_name == backend and back.capacity == 3
+
+
+def test_vi_with_its_scales_held_keeps_the_laplace_covariance_and_fits_the_mean(data, reference):
+    """``scale_learning_rate=0``: the covariance stays the Laplace's of the same posterior (equal to laplace-batch's, an
+    independent code path, to 1e-6), while the mean moves from the mode towards the posterior mean (long NUTS)."""
+    ref_mean, ref_cov, _, _ = reference
+    _, lap_state, _ = _run_backend("laplace-batch", data)
+    vi, vi_state, _ = _run_backend("vi", data, scale_learning_rate=0.0, num_steps=200)
+    lap = get_backend("laplace-batch", **SIZES).belief(lap_state)
+    fit = vi.belief(vi_state)
+    np.testing.assert_allclose(fit.cov, lap.cov, rtol=1e-6, atol=1e-9)
+    sd = np.sqrt(np.diag(ref_cov))
+    lap_error = np.abs(np.asarray(lap.mean) - ref_mean) / sd
+    fit_error = np.abs(np.asarray(fit.mean) - ref_mean) / sd
+    assert fit_error.mean() < lap_error.mean(), (fit_error.mean(), lap_error.mean())
+    with pytest.raises(ValueError, match="vi: scale_learning_rate must be >= 0"):
+        get_backend("vi", **SIZES, scale_learning_rate=-0.1)
