@@ -361,6 +361,10 @@ def run_accuracy_bench(backends=None, *, quick: bool = False, progress: bool = F
     return result
 
 
+#: Two measures this close are one number computed twice (vi's held covariance is laplace-batch's, by another path).
+EQUAL_RTOL = 1e-6
+
+
 def accuracy_verdicts(result: dict) -> dict:
     """``{backend: note}``: the accurate back-end's targets at every count, and vi against laplace-batch on every measure."""
     notes = {}
@@ -376,9 +380,9 @@ def accuracy_verdicts(result: dict) -> dict:
         for n, row in backends["vi"]["counts"].items():
             base = backends["laplace-batch"]["counts"][n]
             for k in ("mean_error_avg", "mean_error_max", "predictive_tv", "cov_error"):
-                if row[k] > base[k]:
+                if row[k] > base[k] * (1 + EQUAL_RTOL):
                     worse.append(f"{k} at n={n}")
-            if abs(np.log(row["sd_ratio"])) > abs(np.log(base["sd_ratio"])):
+            if abs(np.log(row["sd_ratio"])) > abs(np.log(base["sd_ratio"])) * (1 + EQUAL_RTOL) + 1e-12:
                 worse.append(f"sd_ratio at n={n}")
         notes["vi"] = "as accurate as laplace-batch on every measure: " + ("met" if not worse else "missed (" + ", ".join(worse) + ")")
     return notes

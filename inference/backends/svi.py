@@ -229,8 +229,12 @@ def svi(
     start : {"laplace", "previous"}
         Where each update's fit starts: the Laplace approximation of the same posterior, or the previous guide.
     scale_learning_rate : float, optional
-        Adam's learning rate for the guide's scale parameters (None: ``learning_rate``; 0: the scales stay where
-        each fit starts, so with ``start="laplace"`` the covariance is the Laplace's and only the mean is fitted).
+        Adam's learning rate for the guide's scale parameters; 0 holds them where each fit starts. The default
+        (None) is 0 for the multivariate guide with ``start="laplace"`` (the covariance is the Laplace's of the
+        same posterior and only the mean is fitted: set by the accuracy benchmark, where fitting the 117 x 117
+        factor with a 4-particle ELBO tripled the covariance error and did not improve the mean), else
+        ``learning_rate`` (the other guides' Laplace starts are projections, and ``start="previous"`` would keep
+        the prior's scales).
 
     Raises
     ------
@@ -245,6 +249,10 @@ def svi(
         raise ValueError("num_steps, num_particles, rank and learning_rate must be positive")
     if scale_learning_rate is not None and not scale_learning_rate >= 0:
         raise ValueError(f"vi: scale_learning_rate must be >= 0 (0 holds the scales), got {scale_learning_rate}")
+    if start == "previous" and scale_learning_rate == 0:
+        raise ValueError("vi: scale_learning_rate=0 with start='previous' would hold the scales at the prior's; give a rate > 0")
+    if scale_learning_rate is None:
+        scale_learning_rate = 0.0 if (start, guide) == ("laplace", "multivariate") else learning_rate
     if start not in STARTS:
         raise ValueError(f"vi: unknown start {start!r}; choose one of {', '.join(STARTS)}")
     coords = coordinates(spec, contrast, "vi")

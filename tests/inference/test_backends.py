@@ -143,7 +143,9 @@ def test_softmax_hessian_is_the_program_hessian():
 #:   nuts raw 0.208, 0.216, 0.129, 0.0109 (worst of six chains: these three key sets with the whole key, as
 #:   now, and with a split one; the mean error ranges 0.06-0.21 over them, so its budget is 1.2 times the worst,
 #:   the 0.25 nuts had before the contrasts);
-#:   vi (contrasts) 0.060, 0.043, 0.179, 0.018; vi raw 0.101, 0.140, 0.508, 0.026.
+#:   vi (contrasts) 0.060, 0.043, 0.179, 0.018; vi raw 0.101, 0.140, 0.508, 0.026 (scales fitted, the default
+#:   before 2026-12-21; now the "fitted scales" variant: 0.048, 0.050, 0.188, 0.018); with the scales held at the
+#:   Laplace's (the default since): 0.058, 0.053, 0.176, 0.015, raw 0.063, 0.053, 0.139, 0.006.
 #: Budgets are about 1.3 times those (1.5 for the stochastic nuts and vi). The predictive of a Gaussian belief is
 #: read from 4000 of its draws.
 RAW = {"contrast": False}
@@ -154,6 +156,7 @@ BUDGETS = {
     ("nuts", "dense"): ({"num_samples": 400, "dense_metric": True}, (0.2, 0.24, 0.28, 0.013)),
     ("nuts", "raw"): ({"num_samples": 400, **RAW}, (0.25, 0.32, 0.2, 0.016)),
     ("vi", ""): ({}, (0.09, 0.065, 0.27, 0.027)),
+    ("vi", "fitted scales"): ({"scale_learning_rate": 0.02}, (0.09, 0.065, 0.27, 0.027)),
     ("vi", "raw"): ({**RAW}, (0.15, 0.21, 0.76, 0.039)),
     ("smc", ""): ({}, (0.18, 0.31, 0.36, 0.02)),
     ("smc", "raw"): ({**RAW}, (0.27, 0.48, 0.73, 0.03)),
