@@ -230,11 +230,13 @@ def svi(
         Where each update's fit starts: the Laplace approximation of the same posterior, or the previous guide.
     scale_learning_rate : float, optional
         Adam's learning rate for the guide's scale parameters; 0 holds them where each fit starts. The default
-        (None) is 0 for the multivariate guide with ``start="laplace"`` (the covariance is the Laplace's of the
-        same posterior and only the mean is fitted: set by the accuracy benchmark, where fitting the 117 x 117
-        factor with a 4-particle ELBO tripled the covariance error and did not improve the mean), else
-        ``learning_rate`` (the other guides' Laplace starts are projections, and ``start="previous"`` would keep
-        the prior's scales).
+        (None) is 0 for the multivariate guide with ``start="laplace"`` in the softmax contrasts (the covariance
+        is the Laplace's of the same posterior and only the mean is fitted: set by the accuracy benchmark, where
+        fitting the 117 x 117 factor with a 4-particle ELBO tripled the covariance error and did not improve the
+        mean), else ``learning_rate``: the other guides' Laplace starts are projections, ``start="previous"``
+        would keep the prior's scales, and for another model (raw coordinates, e.g. the Dirichlet arm's
+        stick-breaking latent, where the Laplace covariance is further from the posterior's) fitting them was
+        better in the oracle test.
 
     Raises
     ------
@@ -251,12 +253,13 @@ def svi(
         raise ValueError(f"vi: scale_learning_rate must be >= 0 (0 holds the scales), got {scale_learning_rate}")
     if start == "previous" and scale_learning_rate == 0:
         raise ValueError("vi: scale_learning_rate=0 with start='previous' would hold the scales at the prior's; give a rate > 0")
-    if scale_learning_rate is None:
-        scale_learning_rate = 0.0 if (start, guide) == ("laplace", "multivariate") else learning_rate
     if start not in STARTS:
         raise ValueError(f"vi: unknown start {start!r}; choose one of {', '.join(STARTS)}")
     coords = coordinates(spec, contrast, "vi")
     target = flat if coords.name == "raw" else contrast_target(coords)
+    if scale_learning_rate is None:  # held where the benchmark measured it: the paper's arm in its contrasts
+        benchmarked = (start, guide) == ("laplace", "multivariate") and coords.name != "raw"
+        scale_learning_rate = 0.0 if benchmarked else learning_rate
 
     def laplace_start(params: dict, hist: History) -> dict:
         current = guide_gaussian(guide, target, params)

@@ -145,7 +145,7 @@ def test_softmax_hessian_is_the_program_hessian():
 #:   the 0.25 nuts had before the contrasts);
 #:   vi (contrasts) 0.060, 0.043, 0.179, 0.018; vi raw 0.101, 0.140, 0.508, 0.026 (scales fitted, the default
 #:   before 2026-12-21; now the "fitted scales" variant: 0.048, 0.050, 0.188, 0.018); with the scales held at the
-#:   Laplace's (the default since): 0.058, 0.053, 0.176, 0.015, raw 0.063, 0.053, 0.139, 0.006.
+#:   Laplace's (the default since, in the contrasts only): 0.058, 0.053, 0.176, 0.015.
 #: Budgets are about 1.3 times those (1.5 for the stochastic nuts and vi). The predictive of a Gaussian belief is
 #: read from 4000 of its draws.
 RAW = {"contrast": False}
