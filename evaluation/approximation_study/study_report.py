@@ -221,13 +221,14 @@ def _regret_section(ds, tables, reference) -> list[str]:
     return lines
 
 
-def study_markdown(ds: xr.Dataset, reference: tuple | None = None) -> str:
-    """The text of ``ANALYSIS.md`` (figures referenced under ``figures/``)."""
+def study_markdown(ds: xr.Dataset, reference: tuple | None = None, tables: dict | None = None) -> str:
+    """The text of ``ANALYSIS.md`` (figures referenced under ``figures/``); ``tables``: :func:`study_tables`'s, when the
+    caller has them already."""
     from evaluation.efe_analysis import REFERENCE_PAIR
 
     reference = reference or REFERENCE_PAIR
     check_decomposable(ds)
-    tables = study_tables(ds, reference)
+    tables = study_tables(ds, reference) if tables is None else tables
     cond = conditions(ds)
     lines = [
         f"# The approximation study: {cond['scenario'].rsplit('/', 1)[-1].removesuffix('.toml')}, prior {cond['prior']}, "
@@ -302,8 +303,9 @@ def write_study(analysis_path, out=None, reference: tuple | None = None, select=
     ds = _open_study(path, select)
     reference = reference or _reference()
     out = Path(out) if out is not None else path.parent / "ANALYSIS.md"
-    text = study_markdown(ds, reference)
-    plot_study(study_tables(ds, reference), ds, out.parent / "figures")
+    tables = study_tables(ds, reference)
+    text = study_markdown(ds, reference, tables)
+    plot_study(tables, ds, out.parent / "figures")
     return write_text(out, text)
 
 

@@ -58,6 +58,22 @@ def conditions(ds: xr.Dataset) -> dict:
     }
 
 
+def judge(required, optional=(), *, too_few: str, within: str = "within 2 se") -> str:
+    """The verdict on signed effects ``(mean, se)`` that the hypothesis predicts positive.
+
+    Not judged (``too_few``) when a ``required`` se is undefined; an ``optional`` effect counts only when its se is
+    defined. Supported when every counted effect is above ``Z`` se, contradicted when one is below ``-Z`` se.
+    """
+    if not all(np.isfinite(se) for _, se in required):
+        return f"not judged ({too_few})"
+    counted = list(required) + [(m, se) for m, se in optional if np.isfinite(se)]
+    if all(m > Z * se for m, se in counted):
+        return "supported"
+    if any(m < -Z * se for m, se in counted):
+        return "contradicted"
+    return f"not shown ({within})"
+
+
 def verdicts(ds: xr.Dataset, tables: dict, reference: tuple) -> list[dict]:
     """The three parts of the proposed mechanism, each with its numbers and a verdict."""
     from evaluation.approximation_study.decomposition import decompose
@@ -87,14 +103,7 @@ def verdicts(ds: xr.Dataset, tables: dict, reference: tuple) -> list[dict]:
             f"final regret {mean_se(reg_m, reg_se, signed=True)}; mean q(a) mass on never-chosen sites {mass:+.3f} "
             "(a curve averaged over runs, so without a standard error: not part of the verdict)"
         )
-        if not (np.isfinite(new_se) and np.isfinite(reg_se)):
-            verdict = "not judged (fewer than two regret runs)"
-        elif new_m > Z * new_se and reg_m > Z * reg_se:
-            verdict = "supported"
-        elif new_m < -Z * new_se or reg_m < -Z * reg_se:
-            verdict = "contradicted"
-        else:
-            verdict = "not shown (differences within 2 se)"
+        verdict = judge([(new_m, new_se), (reg_m, reg_se)], too_few="fewer than two regret runs", within="differences within 2 se")
     else:
         numbers, verdict = "", f"not judged (needs the pairs {'+'.join(reference)} and {'+'.join(PAPER_PAIR)} with regret runs)"
     out.append({"claim": claim, "numbers": numbers, "verdict": verdict})
@@ -116,14 +125,7 @@ def verdicts(ds: xr.Dataset, tables: dict, reference: tuple) -> list[dict]:
             f"unvisited-visited G gap of {'+'.join(PAPER_PAIR)} minus the reference's {mean_se(g, g_se, 3, True)} nats "
             f"over {int(gap['n_states'])} states"
         )
-        if not np.isfinite(se):
-            verdict = "not judged (too few unvisited arms)"
-        elif m > Z * se and (not np.isfinite(g_se) or g > Z * g_se):
-            verdict = "supported"
-        elif m < -Z * se or (np.isfinite(g_se) and g < -Z * g_se):
-            verdict = "contradicted"
-        else:
-            verdict = "not shown (within 2 se)"
+        verdict = judge([(m, se)], [(g, g_se)], too_few="too few unvisited arms")
     else:
         numbers, verdict = "", "not judged (no laplace approximation, or no unvisited arm among the states)"
     out.append({"claim": claim, "numbers": numbers, "verdict": verdict})
@@ -136,14 +138,7 @@ def verdicts(ds: xr.Dataset, tables: dict, reference: tuple) -> list[dict]:
         ig = parts["info_gain_belief"].sel(backend="laplace", approximation="mc")
         m, se, n = cell_mean(ig, visited)
         numbers = f"information-gain belief error of laplace + mc at {n} visited arms {mean_se(m, se, 3, True)} nats"
-        if not np.isfinite(se):
-            verdict = "not judged (too few visited arms)"
-        elif m > Z * se:
-            verdict = "supported"
-        elif m < -Z * se:
-            verdict = "contradicted"
-        else:
-            verdict = "not shown (within 2 se)"
+        verdict = judge([(m, se)], too_few="too few visited arms")
     else:
         numbers, verdict = "", "not judged (no laplace + mc pair, or no visited arm)"
     out.append({"claim": claim, "numbers": numbers, "verdict": verdict})
