@@ -113,6 +113,45 @@ def _start_signal_watchdog(where: str) -> None:
     threading.Thread(target=watch, name="aif-cmab-signal-watchdog", daemon=True).start()
 
 
+#: Seconds after a swallowed interruption before it is raised again in the main thread.
+REDELIVERY_DELAY = 0.02
+
+
+def _redeliver_swallowed_interrupts() -> None:
+    """Deliver again to the main thread an interruption that Python had to swallow, instead of printing it.
+
+    A signal's handler raises in whatever code the main thread runs next; when
+    that is a garbage-collector callback or a ``__del__`` (JAX registers one,
+    ``_xla_gc_callback``), Python cannot propagate the exception: it prints
+    "Exception ignored ... KeyboardInterrupt" with a traceback and goes on.
+    This :func:`sys.unraisablehook` raises such a ``KeyboardInterrupt`` or
+    :class:`~bandits.files.Terminated` again as its signal, from a timer
+    thread :data:`REDELIVERY_DELAY` s later (:func:`_thread.interrupt_main`;
+    raised from the hook itself it would land in the hook), so the command
+    still stops in order with its one line; every other unraisable exception
+    goes to the hook that was there before. The watchdog's grace still bounds
+    the stop.
+    """
+    import _thread
+    import signal
+
+    from bandits.files import Terminated
+
+    previous = sys.unraisablehook
+
+    def hook(unraisable):
+        kind = unraisable.exc_type
+        if kind is not None and issubclass(kind, KeyboardInterrupt | Terminated):
+            signum = signal.SIGINT if issubclass(kind, KeyboardInterrupt) else signal.SIGTERM
+            timer = threading.Timer(REDELIVERY_DELAY, _thread.interrupt_main, args=(signum,))
+            timer.daemon = True
+            timer.start()
+            return
+        previous(unraisable)
+
+    sys.unraisablehook = hook
+
+
 def main(argv=None) -> int:
     """Run one command; every failure is one line on stderr, never a traceback.
 
@@ -135,6 +174,7 @@ def main(argv=None) -> int:
     previous = signal.signal(signal.SIGTERM, raise_terminated)
     if argv is None:  # a process of its own (not a call from Python, whose signals are the caller's)
         _start_signal_watchdog(where)
+        _redeliver_swallowed_interrupts()
     try:
         from inference.compilation_cache import enable_compilation_cache
 

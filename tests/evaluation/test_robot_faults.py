@@ -516,6 +516,48 @@ def test_a_long_command_stops_soon_after_a_signal_even_inside_compiled_work(tmp_
     assert not list(tmp_path.rglob("*.tmp"))
 
 
+_SWALLOWED_INTERRUPT = """
+import signal, sys, time
+from bandits.files import raise_terminated
+from evaluation.cli.main import _redeliver_swallowed_interrupts
+
+signal.signal(signal.SIGTERM, raise_terminated)
+_redeliver_swallowed_interrupts()
+
+
+class RaisesInDel:  # what a signal arriving inside JAX's gc callback looks like to Python
+    def __init__(self, error):
+        self.error = error
+
+    def __del__(self):
+        raise self.error
+
+
+RaisesInDel(ValueError("an ordinary unraisable error"))  # the previous hook still prints this one
+for error in (KeyboardInterrupt, "terminated"):
+    try:
+        RaisesInDel(KeyboardInterrupt() if error is KeyboardInterrupt else __import__("bandits.files").files.Terminated())
+        start = time.monotonic()
+        while time.monotonic() - start < 10:
+            pass
+        print("went on")
+    except BaseException as err:
+        print("stopped by", type(err).__name__)
+"""
+
+
+def test_an_interrupt_swallowed_inside_a_gc_callback_is_delivered_again_not_printed():
+    """The CI failure of stop 37: SIGINT landed in JAX's ``_xla_gc_callback``; Python printed "Exception ignored" and a
+    traceback. The CLI's unraisable hook re-raises it at the next bytecode instead, so the command stops in order."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", _SWALLOWED_INTERRUPT], capture_output=True, text=True, timeout=60)
+    assert done.stdout.split("\n")[:2] == ["stopped by KeyboardInterrupt", "stopped by Terminated"], done.stdout + done.stderr
+    assert "KeyboardInterrupt" not in done.stderr and "Terminated" not in done.stderr, done.stderr
+    assert "an ordinary unraisable error" in done.stderr  # other unraisable errors are still reported
+
+
 @pytest.mark.parametrize(
     "argv",
     [
