@@ -547,7 +547,7 @@ for error in (KeyboardInterrupt, "terminated"):
 
 
 def test_an_interrupt_swallowed_inside_a_gc_callback_is_delivered_again_not_printed():
-    """The CI failure of stop 37: SIGINT landed in JAX's ``_xla_gc_callback``; Python printed "Exception ignored" and a
+    """The last stop's CI failure: SIGINT landed in JAX's ``_xla_gc_callback``; Python printed "Exception ignored" and a
     traceback. The CLI's unraisable hook re-raises it at the next bytecode instead, so the command stops in order."""
     import subprocess
     import sys
