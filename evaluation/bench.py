@@ -118,8 +118,10 @@ def bench_decision(repeats: int = 100) -> dict:
 
 def bench_experiment(n_runs: int = 100, n_steps: int = 150, progress: bool = False, policies: str = PAPER_POLICIES) -> dict:
     """(b) the paper's six policies (:data:`PAPER_POLICIES`) on the dynamic scenario, on the paper-size synthetic instance."""
+    from evaluation import compiled_programs
     from evaluation.experiment import run_scenario
 
+    compiled_programs.clear()  # the compile seconds are this process's first (the persistent cache may still serve)
     t0 = time.perf_counter()
     ds = run_scenario("dynamic", policies=policies, n_runs=n_runs, n_steps=n_steps, instance=synthetic_instance(0), progress=progress)
     wall = time.perf_counter() - t0
@@ -172,8 +174,10 @@ POLICY_COST_RATIO = 2.0
 
 def bench_policy_costs(n_runs: int = 100, n_steps: int = 50, policies: str = POLICY_COSTS) -> dict:
     """(h) compile seconds and run seconds per step of each belief-based policy, dynamic scenario, paper-size instance."""
+    from evaluation import compiled_programs
     from evaluation.experiment import run_scenario
 
+    compiled_programs.clear()  # (b) compiled the same loops in this process
     ds = run_scenario("dynamic", policies=policies, n_runs=n_runs, n_steps=n_steps, instance=synthetic_instance(0), progress=False)
     names = [str(p) for p in ds["policy"].values]
     return {
@@ -238,8 +242,11 @@ def bench_backends(backends, *, n_runs: int = 100, n_steps: int = 150, progress:
         from bandits.scene import default_instance
 
         instance = default_instance(progress=progress)
+    from evaluation import compiled_programs
+
     out = {}
     for name in backends:
+        compiled_programs.clear()  # each back-end's wall time includes its own compilation
         t0 = time.perf_counter()
         ds = run_scenario("dynamic", policies="aif", n_runs=n_runs, n_steps=n_steps, backend=name, instance=instance, progress=progress)
         out[name] = {"wall_s": time.perf_counter() - t0, "compile_s": float(ds["compile_seconds"].sum()), "runs": n_runs, "steps": n_steps}

@@ -1,4 +1,4 @@
-"""The Monte Carlo runner: ``lax.scan`` over steps, ``vmap`` over runs, one compilation per policy.
+"""The Monte Carlo runner: ``lax.scan`` over steps, ``vmap`` over runs, one compilation per policy structure.
 
 One experiment draws the environment once (pixels, contexts, outcomes, psi for
 every run, step and arm; :func:`bandits.environment.draw_experiment`), so every
@@ -7,9 +7,12 @@ at once: at each step the policy chooses from a :class:`DecisionView`, the
 chosen arm's outcome is read from the draws, and only that arm's belief is
 updated by the back-end (all arms' beliefs are one
 :class:`~inference.arms.ArmBeliefs`, which also covers a pooled model's joint
-state). Steps go in chunks (one compiled function per policy,
-called once per chunk, the carry staying on the device) so that a progress bar
-can move.
+state). Steps go in chunks of :data:`CHUNK` steps (one compiled function per
+policy, called once per chunk, the carry staying on the device) so that a
+progress bar can move. The horizon, the hyperparameters of a registered
+policy and every draw are arguments of that function, so a later experiment
+of the same shapes, beliefs and policy structure reuses it
+(:mod:`evaluation.compiled_programs`).
 
 The batch back-ends condition on a history buffer, and an update costs what
 the buffer's length costs. Before each chunk the runner sizes the buffers to
@@ -32,6 +35,7 @@ from tqdm.auto import tqdm
 from bandits.environment import EnvironmentArrays, StepDraw, check_mode, draw_experiment
 from bandits.instance import BanditInstance
 from bandits.policies.base import PolicyInfo, decision_view
+from evaluation.compiled_programs import cached_arm_beliefs, compiled_loop, policy_key
 from inference.arms import INIT_STREAM, ArmBeliefs, arm_beliefs, check_prior
 from inference.backends import batch_backends, check_backend, keeps_history
 from inference.backends.base import info_dict
@@ -118,8 +122,9 @@ class ExperimentConfig:
         """All arms' beliefs under this experiment's model and back-end (room for ``capacity`` observations)."""
         capacity, _ = self.history_options()
         options = {k: v for k, v in self.backend_options.items() if k not in HISTORY_OPTIONS}
-        return arm_beliefs(
-            self.backend,
+        return cached_arm_beliefs(
+            arm_beliefs,
+            backend=self.backend,
             n_arms=n_arms,
             n_features=n_features,
             n_labels=n_labels,
@@ -145,18 +150,24 @@ class PolicyResult(NamedTuple):
     diagnostics: dict  # name -> (run, step) array
 
 
-def chunk_length(n_steps: int, target: int = 10) -> int:
-    """Largest divisor of ``n_steps`` not above ``max(1, n_steps // target)``."""
-    limit = max(1, n_steps // target)
-    return max(d for d in range(1, limit + 1) if n_steps % d == 0)
+#: Steps per compiled call: the same for every horizon it divides, so experiments that differ only in their
+#: horizon (the paper's 100 and 150 steps) run one compiled loop (:mod:`evaluation.compiled_programs`).
+CHUNK = 10
 
 
-def make_step(policy, arms: ArmBeliefs, horizon: int):
+def chunk_length(n_steps: int, longest: int = CHUNK) -> int:
+    """Largest divisor of ``n_steps`` not above ``longest`` (10 for every multiple of 10)."""
+    return max(d for d in range(1, min(longest, n_steps) + 1) if n_steps % d == 0)
+
+
+def make_step(policy, arms: ArmBeliefs, horizon):
     """The per-step transition of one run: ``(carry, (key, draw, preference, target, t)) -> (carry, record)``.
 
     For a binary model the policy sees the preference over (miss, hit) and
     target 1, and the model observes whether the label was the target
-    (:func:`bandits.policies.base.decision_view`). ``horizon`` is T.
+    (:func:`bandits.policies.base.decision_view`). ``horizon`` is T, an
+    integer or a traced scalar (the runner passes it as an argument, so one
+    compiled loop serves every horizon).
     """
     model = arms.model
 
@@ -262,8 +273,8 @@ def simulate_policy(
     traced = not (len(leaves) == 1 and leaves[0] is policy)
     hyper = [jnp.asarray(leaf, dtype) for leaf in leaves] if traced else []
 
-    def advance(carry, hyper, run_keys, chunk_draws, chunk_prefs, chunk_targets, chunk_t):
-        step = make_step(jax.tree.unflatten(treedef, hyper) if traced else policy, arms, n_steps)
+    def advance(carry, hyper, run_keys, chunk_draws, chunk_prefs, chunk_targets, chunk_t, horizon):
+        step = make_step(jax.tree.unflatten(treedef, hyper) if traced else policy, arms, horizon)
 
         def one_run(c, run_key, run_draws):
             keys = jax.vmap(lambda t: jax.random.fold_in(run_key, t))(chunk_t)
@@ -271,7 +282,7 @@ def simulate_policy(
 
         return jax.vmap(one_run)(carry, run_keys, chunk_draws)
 
-    advance = jax.jit(advance, donate_argnums=0)
+    program = policy_key(policy, treedef, traced)
     carry = RunCarry(
         jax.vmap(arms.init)(initial_state_keys(key, n_runs)),
         jnp.zeros((n_runs, n_arms), jnp.int32),
@@ -281,6 +292,7 @@ def simulate_policy(
     carry = jax.tree.map(jnp.array, carry)  # own buffers, so donation is safe
     run_keys = jax.random.split(key, n_runs)
     length = chunk_length(n_steps)
+    horizon = jnp.asarray(n_steps, jnp.int32)
     compiled, records, compile_s, t0 = {}, [], 0.0, time.perf_counter()
     for start in range(0, n_steps, length):
         sl = slice(start, start + length)
@@ -296,12 +308,13 @@ def simulate_policy(
             preferences[sl],
             targets[sl],
             jnp.arange(start, start + length),
+            horizon,
         )
         shape = history_length(carry.state)
-        if shape not in compiled:  # once per history bucket (once in all for the online back-end)
-            tc = time.perf_counter()
-            compiled[shape] = advance.lower(carry, *args).compile()
-            compile_s += time.perf_counter() - tc
+        if shape not in compiled:  # once per history bucket (once in all for the online back-end) ...
+            # ... and not again in this process for the same beliefs, policy structure and shapes
+            compiled[shape], seconds = compiled_loop(advance, arms, program, (carry, *args))
+            compile_s += seconds
         carry, rec = compiled[shape](carry, *args)
         check_decisions(rec.info, policy, name, start)
         records.append(rec)

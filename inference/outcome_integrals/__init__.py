@@ -11,6 +11,7 @@ name                  rule
 ====================  ==========================================================
 """
 
+import functools
 import inspect
 
 from inference.outcome_integrals.base import OutcomeIntegrals, OutcomeMoments, entropy
@@ -67,7 +68,19 @@ def get_integrals(name: str, **options) -> OutcomeIntegrals:
     unknown = sorted(set(options) - set(accepted))
     if unknown:
         raise ValueError(f"unknown option(s) {', '.join(unknown)} for EFE approximation {name!r}; it takes {', '.join(accepted) or 'none'}")
-    return APPROXIMATIONS[name](**options)
+    key = (APPROXIMATIONS[name], tuple(sorted(options.items())))
+    try:
+        hash(key)
+    except TypeError:  # an option that cannot be hashed: built anew
+        return APPROXIMATIONS[name](**options)
+    return _built(*key)
+
+
+@functools.lru_cache(maxsize=64)
+def _built(factory, options: tuple) -> OutcomeIntegrals:
+    """One object per (registry entry, options): a policy holding it is then equal, as a pytree, to another made the same
+    way, so both share one compiled loop (:mod:`evaluation.compiled_programs`). The integrals are pure functions."""
+    return factory(**dict(options))
 
 
 def _check_name(name: str) -> None:

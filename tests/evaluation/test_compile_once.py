@@ -111,6 +111,43 @@ def test_a_second_sweep_cell_with_other_hyperparameters_compiles_nothing(tmp_pat
     assert result["softmax"][0]["entries"] > result["egreedy"][1]["entries"]  # another policy compiles its own loop
 
 
+def _experiment(seed: int, n_steps: int, scenario: str):
+    from bandits import synthetic_instance
+    from evaluation import ExperimentConfig, run_experiment
+    from evaluation.scenarios import get_scenario
+
+    instance = synthetic_instance(seed, n_arms=3, n_features=2, n_pixels=40)
+    prefs, targets = get_scenario(scenario).schedule(instance, n_steps)
+    policies = {"aif": make_policy("aif", gamma=8.0), "bayes-ucb": make_policy("bayes-ucb", c=1.0), "ts": make_policy("ts")}
+    config = ExperimentConfig(n_runs=4, n_steps=n_steps, seed=seed)
+    return run_experiment(instance, policies, prefs, targets, config, progress=False)[1]
+
+
+def test_experiments_that_differ_in_horizon_instance_and_seed_share_one_compiled_loop():
+    """The in-process memory of compiled loops (evaluation.compiled_programs): a 30-step dynamic experiment on another
+    instance after a 20-step stationary one compiles nothing, and its decisions are those it makes alone (Bayes-UCB's
+    quantile level reads the horizon, so a horizon compiled in as a constant would show here)."""
+    import numpy as np
+
+    from evaluation import compiled_programs
+
+    compiled_programs.clear()
+    first = _experiment(5, 20, "stationary")
+    assert all(r.compile_seconds > 0 for r in first.values())
+    held = compiled_programs.counts()
+    assert held == {"programs": 3, "arm_beliefs": 1}
+    shared = _experiment(6, 30, "dynamic")
+    assert compiled_programs.counts() == held
+    assert all(r.compile_seconds == 0 for r in shared.values())
+    compiled_programs.clear()
+    alone = _experiment(6, 30, "dynamic")
+    assert all(r.compile_seconds > 0 for r in alone.values())
+    for name in alone:
+        np.testing.assert_array_equal(shared[name].choice, alone[name].choice)
+        np.testing.assert_allclose(shared[name].info.efe, alone[name].info.efe, rtol=1e-12, atol=1e-12)
+    assert not np.array_equal(first["aif"].choice[:, :20], alone["aif"].choice[:, :20])  # other draws, other choices
+
+
 def test_the_cli_parses_and_lists_scenarios_without_importing_jax():
     """``aif-cmab --help``, ``aif-cmab models`` and argument errors are answered before JAX, NumPyro or xarray load."""
     out = _run(
