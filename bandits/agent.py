@@ -10,6 +10,7 @@ decision log (:meth:`Agent.decision_log`, :mod:`bandits.decision_log`), for
 ``aif-cmab fit`` and ``aif-cmab ope``.
 """
 
+import functools
 import json
 from dataclasses import fields
 
@@ -122,6 +123,16 @@ def _read_decisions(ds: xr.Dataset, agent, path) -> list[dict]:
         }
         for i in range(ds.sizes["decision"])
     ]
+
+
+def _compiled_select(policy):
+    """``jax.jit`` of ``policy.select``; for a registered policy (a pytree of its hyperparameters) the class's own
+    ``select`` with the policy as an argument, so every Agent with a policy of that structure reuses one trace and
+    compilation (a bound method is a new function for each policy object)."""
+    leaves = jax.tree.leaves(policy)
+    if len(leaves) == 1 and leaves[0] is policy:  # not a pytree: its own select, compiled for this object
+        return jax.jit(policy.select)
+    return functools.partial(jax.jit(type(policy).select), policy)
 
 
 class Agent:
@@ -260,7 +271,7 @@ class Agent:
         self.unlogged_observations = 0  # observations with no decide() before them (not in the log)
         self._pending = None
         self.set_preference(0 if preference is None else preference)
-        self._select = jax.jit(self.policy.select)
+        self._select = _compiled_select(self.policy)
         self._update = jax.jit(self._arms.update)
         self._beliefs = jax.jit(self._arms.beliefs)
 

@@ -35,7 +35,7 @@ from tqdm.auto import tqdm
 from bandits.environment import EnvironmentArrays, StepDraw, check_mode, draw_experiment
 from bandits.instance import BanditInstance
 from bandits.policies.base import PolicyInfo, decision_view
-from evaluation.compiled_programs import cached_arm_beliefs, compiled_loop, policy_key
+from evaluation.compiled_programs import compiled_loop, policy_key
 from inference.arms import INIT_STREAM, ArmBeliefs, arm_beliefs, check_prior
 from inference.backends import batch_backends, check_backend, keeps_history
 from inference.backends.base import info_dict
@@ -122,9 +122,8 @@ class ExperimentConfig:
         """All arms' beliefs under this experiment's model and back-end (room for ``capacity`` observations)."""
         capacity, _ = self.history_options()
         options = {k: v for k, v in self.backend_options.items() if k not in HISTORY_OPTIONS}
-        return cached_arm_beliefs(
-            arm_beliefs,
-            backend=self.backend,
+        return arm_beliefs(
+            self.backend,
             n_arms=n_arms,
             n_features=n_features,
             n_labels=n_labels,

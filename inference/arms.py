@@ -22,6 +22,7 @@ the state is one joint state whose history carries each row's arm.
 """
 
 import math
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -31,6 +32,7 @@ from jax import Array
 
 from inference.backends import Backend, backend_spec, build_backend
 from inference.belief import GaussianBelief, LatentBelief, SampleBelief, is_draws, prior_belief
+from inference.memo import Same, frozen, remember
 from models import get_model
 
 #: The ``fold_in`` tag of the key that starts the beliefs (``ArmBeliefs.init``), apart from the per-step
@@ -98,7 +100,43 @@ def check_prior(prior_mean, prior_var) -> None:
         raise ValueError(f"prior_var must be positive and finite, got {prior_var}")
 
 
-def arm_beliefs(
+#: Arm beliefs made in this process, by their arguments (:func:`arm_beliefs`); at most :data:`MAX_REMEMBERED`.
+_MADE: OrderedDict = OrderedDict()
+MAX_REMEMBERED = 32
+
+
+def forget_arm_beliefs() -> None:
+    """Forget the arm beliefs :func:`arm_beliefs` remembered (the next call builds anew)."""
+    _MADE.clear()
+
+
+def remembered_arm_beliefs() -> int:
+    """How many arm beliefs :func:`arm_beliefs` remembers now."""
+    return len(_MADE)
+
+
+def arm_beliefs(backend: str, **arguments) -> ArmBeliefs:
+    """Beliefs of ``n_arms`` arms of ``model`` under back-end ``backend`` (arguments: :func:`build_arm_beliefs`).
+
+    Equal arguments give the very same object (its functions are pure), so
+    every later experiment or Agent that asks for the same beliefs reuses what
+    JAX traced and compiled for the first (:mod:`inference.memo`; the model and
+    the back-end count by their registry entries, so registering a new one
+    under an old name builds anew).
+    """
+    from inference.backends import BACKENDS
+
+    model = arguments.get("model")
+    try:
+        entry = get_model(model)
+    except (ValueError, TypeError):  # an unknown or broken model: build_arm_beliefs raises the error that names it
+        entry = None
+    parts = frozen({k: v for k, v in arguments.items() if k != "model"})
+    key = (Same(entry), Same(BACKENDS.get(backend)), backend, jax.config.jax_enable_x64, parts) if entry is not None else None
+    return remember(_MADE, MAX_REMEMBERED, key, lambda: build_arm_beliefs(backend, **arguments))
+
+
+def build_arm_beliefs(
     backend: str,
     *,
     n_arms: int,

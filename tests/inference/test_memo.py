@@ -1,0 +1,98 @@
+"""Objects of pure functions made once per set of arguments (inference.memo), and what JAX then reuses.
+
+JAX reuses a trace or a compilation only for the very same function object, so
+these tests check identity where the framework promises it, a new object where
+an argument or a registry entry changed, and that a second Agent of the same
+sizes compiles nothing and decides as one made after JAX's caches were cleared.
+"""
+
+import logging
+from collections import OrderedDict
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from inference.arms import arm_beliefs
+from inference.memo import Same, remember
+from inference.outcome_integrals import get_integrals
+
+
+def test_equal_arguments_give_the_same_arm_beliefs_and_other_arguments_new_ones():
+    sizes = dict(n_arms=3, n_features=2, n_labels=4)
+    first = arm_beliefs("laplace", **sizes)
+    assert arm_beliefs("laplace", **sizes) is first
+    assert arm_beliefs("laplace", **sizes, prior_var=2.0) is not first
+    assert arm_beliefs("laplace-batch", **sizes, capacity=8) is not first
+    options = arm_beliefs("vi", **sizes, capacity=8, num_steps=3)
+    assert arm_beliefs("vi", **sizes, capacity=8, num_steps=3) is options
+    assert arm_beliefs("vi", **sizes, capacity=8, num_steps=4) is not options
+    with pytest.raises(ValueError):  # a bad argument is still refused, and nothing is remembered for it
+        arm_beliefs("laplace", **sizes, prior_var=-1.0)
+
+
+def test_a_model_registered_anew_under_its_name_builds_new_beliefs():
+    from models import get_model, register_model
+
+    softmax = get_model("softmax_arm")
+    sizes = dict(n_arms=2, n_features=2, n_labels=3, capacity=4)
+    first = arm_beliefs("laplace-batch", model="softmax_arm", **sizes)
+    try:
+        register_model(softmax._replace(description=softmax.description + " (again)"), replace=True)
+        again = arm_beliefs("laplace-batch", model="softmax_arm", **sizes)
+        assert again is not first and again.model is get_model("softmax_arm")
+    finally:
+        register_model(softmax, replace=True)
+    assert arm_beliefs("laplace-batch", model="softmax_arm", **sizes) is first  # the original entry again
+
+
+def test_remember_keeps_the_most_recent_and_never_stores_an_unhashable_key():
+    store, built = OrderedDict(), []
+
+    def build(value):
+        built.append(value)
+        return [value]
+
+    a = remember(store, 2, "a", lambda: build("a"))
+    assert remember(store, 2, "a", lambda: build("a")) is a and built == ["a"]
+    remember(store, 2, "b", lambda: build("b"))
+    remember(store, 2, "a", lambda: build("a"))  # "a" is now the most recent
+    remember(store, 2, "c", lambda: build("c"))
+    assert list(store) == ["a", "c"]  # "b", the least recently used, was dropped
+    remember(store, 2, ["unhashable"], lambda: build("x"))
+    remember(store, 2, ["unhashable"], lambda: build("x"))
+    assert built.count("x") == 2 and len(store) == 2
+    one, other = object(), object()
+    assert Same(one) == Same(one) and Same(one) != Same(other) and hash(Same(one)) == id(one)
+
+
+def test_integrals_of_one_name_and_options_are_one_object():
+    assert get_integrals("mc", n_samples=64) is get_integrals("mc", n_samples=64)
+    assert get_integrals("mc", n_samples=32) is not get_integrals("mc", n_samples=64)
+    assert get_integrals("laplace") is get_integrals("laplace")
+
+
+def _agent_choice(seed: int):
+    from bandits import Agent
+
+    agent = Agent(n_arms=3, n_features=2, label_names=["a", "b", "c", "d"], policy="aif", seed=seed)
+    contexts = jnp.asarray([[0.2, -0.4], [1.0, 0.3], [-0.7, 0.9]])
+    arm = agent.decide(jax.random.PRNGKey(seed), contexts)
+    agent.observe(arm, contexts[arm], 2)
+    return arm, agent.last_info, np.asarray(agent.belief.mean)
+
+
+def test_a_second_agent_of_the_same_sizes_compiles_nothing_and_decides_as_a_fresh_one(caplog):
+    _agent_choice(0)
+    with jax.log_compiles(True), caplog.at_level(logging.WARNING, logger="jax"):
+        caplog.clear()
+        arm, info, mean = _agent_choice(1)
+    messages = [r.getMessage() for r in caplog.records]
+    compiled = [m for m in messages if "ompil" in m and ("select" in m or "update" in m)]
+    assert not compiled, compiled
+    jax.clear_caches()
+    fresh_arm, fresh_info, fresh_mean = _agent_choice(1)
+    assert arm == fresh_arm
+    np.testing.assert_allclose(np.asarray(info.efe), np.asarray(fresh_info.efe), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(mean, fresh_mean, rtol=1e-12, atol=1e-12)
