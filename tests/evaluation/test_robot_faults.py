@@ -478,6 +478,27 @@ def test_a_scene_with_a_meaningless_snr_is_refused(tmp_path, capsys):
 # --- long commands stop on a signal -------------------------------------------------------------------------------
 
 
+def _wait_until_in_compiled_work(proc, settle: float = 4.0, limit: float = 120.0) -> None:
+    """Wait until ``proc`` has loaded XLA (the CLI loads JAX only inside a command, after its signal handling is set
+    up), then ``settle`` seconds more: it is then compiling or computing. Without ``/proc``, a fixed 12 s."""
+    import time
+    from pathlib import Path
+
+    maps = Path(f"/proc/{proc.pid}/maps")
+    if not maps.exists():
+        time.sleep(12)
+        return
+    start = time.monotonic()
+    while time.monotonic() - start < limit and proc.poll() is None:
+        try:
+            if "/jaxlib/" in maps.read_text():
+                break
+        except OSError:
+            break
+        time.sleep(0.2)
+    time.sleep(settle)
+
+
 @pytest.mark.parametrize(
     "command, sig, status",
     [
@@ -504,7 +525,7 @@ def test_a_long_command_stops_soon_after_a_signal_even_inside_compiled_work(tmp_
         "fit": ["fit", str(log_files / "good.nc"), "--samples", "200000", "--quiet", "--out", str(out)],
     }[command]
     proc = subprocess.Popen([sys.executable, "-m", "evaluation.cli", *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(12)  # imports done; compiling or sampling now
+    _wait_until_in_compiled_work(proc)
     assert proc.poll() is None, f"{command} finished before it could be signalled"
     t0 = time.perf_counter()
     proc.send_signal(sig)
