@@ -94,7 +94,6 @@ class DecisionView(NamedTuple):
     preference : (F,) the prior preference ``p_pref(o)`` now.
     target : () int, the preferred label ``f_p`` (argmax of the preference).
     counts : (K,) times each arm was chosen so far.
-    reward_sums : (K,) rewards collected at each arm so far.
     reward_sums : (K,) rewards collected at each arm so far (a reward is a
         hit of the target current *when it was collected*).
     label_counts : (K, F) times each arm gave each outcome (in the model's
