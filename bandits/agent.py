@@ -4,23 +4,21 @@ A robot loop calls :meth:`Agent.decide` with the contexts its sensor reads at
 each site, goes to the chosen site, and reports the outcome with
 :meth:`Agent.observe`. The scientist may change the preference at any time
 (:meth:`Agent.set_preference`). The state (beliefs, counts, rewards,
-preference, hyperparameters) is saved to netCDF and loaded back; no pickle.
+preference, hyperparameters) is saved to netCDF and loaded back; no pickle
+(the file format: :mod:`bandits.agent_file`).
 Every decision followed by the outcome at the chosen site is also kept as a
 decision log (:meth:`Agent.decision_log`, :mod:`bandits.decision_log`), for
 ``aif-cmab fit`` and ``aif-cmab ope``.
 """
 
 import functools
-import json
-from dataclasses import fields
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
-from bandits.netcdf import check_format, format_stamp
-from bandits.policies import POLICIES, make_policy
+from bandits.policies import make_policy, policy_kind
 from bandits.policies.base import decision_view, has_action_probs, uses_truth
 from bandits.preferences import target_preference, validate_preference
 from inference.arms import INIT_STREAM, arm_beliefs
@@ -28,26 +26,7 @@ from inference.backends import fallback_backend
 from inference.backends.base import info_dict
 from inference.history import DEFAULT_BUCKET, fit_histories
 from inference.validation import check_context, check_count, check_index, check_outcome, check_seed
-from models import check_precision, code_outcome, computing_in, get_model, with_precision
-
-
-def _policy_name(policy) -> str:
-    for name, cls in POLICIES.items():
-        if type(policy) is cls:
-            return name
-    raise ValueError(f"policy {policy!r} is not one of the registered policies {', '.join(POLICIES)}")
-
-
-def state_variable_names(state) -> list[str]:
-    """The netCDF variable name of each leaf of ``state``: ``state`` plus its pytree path (``state.mean``, ``state.history.contexts``)."""
-    out = []
-    for path, _ in jax.tree_util.tree_flatten_with_path(state)[0]:
-        parts = []
-        for entry in path:
-            key = getattr(entry, "name", getattr(entry, "key", getattr(entry, "idx", entry)))
-            parts.append(str(key))
-        out.append(".".join(["state", *parts]))
-    return out
+from models import check_precision, code_outcome, get_model, with_precision
 
 
 def _as_array(value, dtype, name: str):
@@ -56,73 +35,6 @@ def _as_array(value, dtype, name: str):
         return jnp.asarray(np.asarray(value, dtype=float), dtype=dtype)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
-
-
-def _check_state_invariants(agent, ds: xr.Dataset, path) -> None:
-    """Refuse an agent file inconsistent with itself: counts against the label counts, rewards and the history; the
-    history against its buffer and the capacity; outcomes in range; covariances symmetric positive definite."""
-    counts = ds["counts"].values
-    if "label_counts" in ds and not np.array_equal(ds["label_counts"].values.sum(-1), counts):
-        raise ValueError(f"{path}: label_counts sum to {ds['label_counts'].values.sum(-1).tolist()} per arm, counts are {counts.tolist()}")
-    if np.any(ds["reward_sums"].values > counts + 1e-9):
-        raise ValueError(f"{path}: reward_sums {ds['reward_sums'].values.tolist()} exceed the counts {counts.tolist()}")
-    state = agent.state
-    history = getattr(state, "history", None)
-    if history is not None:
-        mask, count = np.asarray(history.mask), np.asarray(history.count)
-        rows = mask.shape[-1]
-        if rows > agent.capacity:
-            raise ValueError(f"{path}: the history buffer has {rows} rows, more than the capacity {agent.capacity}")
-        if np.any(count > rows) or not np.array_equal(mask.sum(-1), count):
-            raise ValueError(
-                f"{path}: the history's count {count.tolist()} disagrees with its mask ({mask.sum(-1).tolist()} rows held of {rows})"
-            )
-        expected = counts.sum() if agent._arms.pooled else counts
-        if not np.array_equal(count, expected):
-            raise ValueError(f"{path}: the history holds {count.tolist()} observations, the counts say {np.asarray(expected).tolist()}")
-        outcomes = np.asarray(history.outcomes)[mask]
-        if outcomes.size and (outcomes.min() < 0 or outcomes.max() >= agent._arms.n_outcomes):
-            raise ValueError(f"{path}: the history's outcomes must be in 0..{agent._arms.n_outcomes - 1}")
-    cov = getattr(state, "cov", None)
-    if cov is not None:
-        cov = np.asarray(cov)
-        if not np.allclose(cov, np.swapaxes(cov, -1, -2), rtol=1e-10, atol=1e-12):
-            raise ValueError(f"{path}: state.cov is not symmetric")
-        try:
-            np.linalg.cholesky(cov)
-        except np.linalg.LinAlgError:
-            raise ValueError(f"{path}: state.cov is not positive definite") from None
-
-
-def _read_decisions(ds: xr.Dataset, agent, path) -> list[dict]:
-    """The decision log saved in an agent file, checked as a log (:func:`bandits.decision_log.make_log`)."""
-    from bandits.decision_log import make_log
-
-    try:
-        prop = ds["log_propensity"].values
-        has_prop = not np.all(np.isnan(prop))
-        make_log(
-            ds["log_contexts"].values[None],
-            ds["log_choice"].values[None],
-            ds["log_observed"].values[None],
-            ds["log_preference"].values[None],
-            label_names=agent.label_names,
-            propensity=prop[None] if has_prop else None,
-        )
-    except (KeyError, ValueError) as err:
-        raise ValueError(f"{path}: the saved decision log is not consistent: {err}") from None
-    if ds["log_contexts"].shape[1:] != (agent.n_arms, agent.n_features):
-        raise ValueError(f"{path}: the saved decision log's contexts are {ds['log_contexts'].shape[1:]}, not (K, C)")
-    return [
-        {
-            "contexts": ds["log_contexts"].values[i],
-            "choice": int(ds["log_choice"].values[i]),
-            "observed": int(ds["log_observed"].values[i]),
-            "preference": ds["log_preference"].values[i],
-            "propensity": prop[i] if has_prop else None,
-        }
-        for i in range(ds.sizes["decision"])
-    ]
 
 
 def _compiled_select(policy):
@@ -232,7 +144,7 @@ class Agent:
             raise ValueError(f"label names must be at least two and unique, got {list(self.label_names)}")
         self.n_arms, self.n_features = check_count(n_arms, "n_arms", minimum=2), check_count(n_features, "n_features")
         self.policy = make_policy(policy) if isinstance(policy, str) else policy
-        self.policy_name = _policy_name(self.policy)
+        self.policy_name = policy_kind(self.policy)
         if uses_truth(self.policy):
             raise ValueError(f"policy {self.policy_name!r} needs the true parameters; it runs only in the simulator")
         self.model = get_model(model)
@@ -455,61 +367,10 @@ class Agent:
 
     @with_precision
     def to_dataset(self) -> xr.Dataset:
-        """The agent's state as an xarray Dataset.
+        """The agent's state as an xarray Dataset, agent file format 4 (:func:`bandits.agent_file.agent_dataset`)."""
+        from bandits.agent_file import agent_dataset
 
-        Every leaf of the back-end state is a variable named by its path in the
-        state's pytree (``state.mean``, ``state.cov`` for a Gaussian;
-        :func:`state_variable_names`) with dims ``(arm, <name>_0, ...)`` (no
-        ``arm`` axis for a pooled model's joint state), so any model and
-        back-end (a Gaussian, a history with NUTS draws, guide parameters)
-        saves and loads exactly, and a file whose state has another structure
-        is refused by name; ``counts``, ``reward_sums``, ``label_counts`` and
-        ``preference`` sit beside. The file is agent format 3
-        (:data:`bandits.netcdf.FORMAT_VERSIONS`).
-        """
-        config = {
-            "policy": self.policy_name,
-            "policy_params": {f.name: getattr(self.policy, f.name) for f in fields(self.policy) if f.init},
-            "backend": self.backend_name,
-            "backend_options": self.backend_options,
-            "model": self.model.name,
-            "model_options": self.model_options,
-            "capacity": self.capacity,
-            "bucket": self.bucket,
-            "horizon": self.horizon,
-            "seed": self.seed,
-            "precision": self.precision,
-            "prior_mean": self.prior_mean,
-            "prior_var": self.prior_var,
-            "n_features": self.n_features,
-            "unlogged_observations": self.unlogged_observations,
-        }
-        data = {
-            "counts": ("arm", self.counts),
-            "reward_sums": ("arm", self.reward_sums),
-            "label_counts": (("arm", "outcome"), self.label_counts),
-            "preference": ("outcome", self.preference),
-        }
-        if self.decisions:  # the decision log, so that a save and a load lose none of it
-            rows = self.decisions
-            nan = np.full(self.n_arms, np.nan)
-            data["log_contexts"] = (("decision", "arm", "feature"), np.stack([r["contexts"] for r in rows]))
-            data["log_choice"] = ("decision", np.array([r["choice"] for r in rows], dtype=np.int32))
-            data["log_observed"] = ("decision", np.array([r["observed"] for r in rows], dtype=np.int32))
-            data["log_preference"] = (("decision", "outcome"), np.stack([r["preference"] for r in rows]))
-            props = [nan if r["propensity"] is None else r["propensity"] for r in rows]
-            data["log_propensity"] = (("decision", "arm"), np.stack(props))
-        lead = () if self._arms.pooled else ("arm",)
-        for name, leaf in zip(state_variable_names(self.state), jax.tree.leaves(self.state)):
-            leaf = np.asarray(leaf)
-            if leaf.dtype == bool:
-                leaf = leaf.astype(np.int8)
-            data[name] = (lead + tuple(f"{name}_{j}" for j in range(leaf.ndim - len(lead))), leaf)
-        return xr.Dataset(
-            data,
-            coords={"outcome": list(self.label_names), "arm": np.arange(self.n_arms)},
-            attrs={"aif_cmab_agent": json.dumps(config), **format_stamp("agent")},
-        )
+        return agent_dataset(self)
 
     @with_precision
     def to_arviz(self, n_draws: int = 500, seed: int = 0, *, arm_names=None, feature_names=None):
@@ -547,88 +408,18 @@ class Agent:
 
     @classmethod
     def load(cls, path) -> "Agent":
-        """Rebuild an agent saved with :meth:`save`.
+        """Rebuild an agent saved with :meth:`save` (:func:`bandits.agent_file.agent_from_dataset`).
 
         Raises
         ------
         ValueError
             One line naming the file: not a readable netCDF file, not an agent
-            file, an edited configuration (bad JSON, a missing key, an unknown
-            model, back-end or policy), state arrays missing or of the wrong
-            shape, non-finite beliefs, counts that are not non-negative
-            integers of the agent's sizes.
+            file or another format, an edited configuration (bad JSON, a
+            missing key, an unknown model, back-end or policy), state arrays
+            missing or of the wrong shape, non-finite beliefs, counts that are
+            not non-negative integers of the agent's sizes.
         """
+        from bandits.agent_file import agent_from_dataset
         from bandits.netcdf import open_netcdf
 
-        ds = open_netcdf(path, "agent file")
-        if "aif_cmab_agent" not in ds.attrs:
-            raise ValueError(f"{path} is not an aif-cmab agent file (no aif_cmab_agent attribute)")
-        check_format(ds.attrs, "agent", path)
-        try:
-            config = json.loads(ds.attrs["aif_cmab_agent"])
-        except json.JSONDecodeError as err:
-            raise ValueError(f"{path}: the agent's configuration is not valid JSON ({err})") from None
-        missing = [k for k in ("n_features", "policy", "policy_params", "backend", "prior_mean", "prior_var") if k not in config]
-        missing += [v for v in ("counts", "reward_sums", "preference") if v not in ds]
-        if missing or "arm" not in ds.sizes or "outcome" not in ds.coords:
-            raise ValueError(f"{path}: not a complete agent file (missing {', '.join(missing) or 'arm/outcome'})")
-        try:
-            agent = cls(
-                ds.sizes["arm"],
-                config["n_features"],
-                [str(v) for v in ds["outcome"].values],
-                policy=make_policy(config["policy"], **config["policy_params"]),
-                preference=ds["preference"].values,
-                backend=config["backend"],
-                prior_mean=config["prior_mean"],
-                prior_var=config["prior_var"],
-                capacity=config.get("capacity", 256),
-                bucket=config.get("bucket", DEFAULT_BUCKET),
-                horizon=config.get("horizon"),
-                seed=config.get("seed", 0),
-                precision=config.get("precision", "float64"),
-                backend_options=config.get("backend_options"),
-                model=config.get("model", "softmax_arm"),
-                model_options=config.get("model_options"),
-            )
-        except (ValueError, TypeError, KeyError) as err:
-            raise ValueError(f"{path}: the saved configuration does not build an agent: {err}") from None
-        leaves, treedef = jax.tree.flatten(agent.state)
-        names = state_variable_names(agent.state)
-        saved = sorted(str(v) for v in ds.data_vars if str(v).startswith("state."))
-        if saved != sorted(names):
-            raise ValueError(
-                f"{path}: the saved state ({', '.join(saved) or 'none'}) is not the state of model "
-                f"{agent.model.name} with back-end {agent.backend_name} ({', '.join(names)})"
-            )
-        loaded = []
-        for name, leaf in zip(names, leaves):
-            leaf = np.asarray(leaf)
-            value = ds[name].values
-            if value.ndim != leaf.ndim or value.shape[:1] != leaf.shape[:1]:
-                raise ValueError(f"{path}: state variable {name} has shape {value.shape}, expected {leaf.ndim} axes like {leaf.shape}")
-            if np.issubdtype(value.dtype, np.floating) and not np.all(np.isfinite(value)):
-                raise ValueError(f"{path}: state variable {name} holds NaN or infinite values")
-            if leaf.dtype == bool and not np.all(np.isin(value, (0, 1))):
-                raise ValueError(f"{path}: state variable {name} is a mask and must hold 0 or 1")
-            loaded.append(value.astype(leaf.dtype))
-        k, f = agent.n_arms, agent.n_outcomes
-        arrays = {"counts": (k,), "reward_sums": (k,), "label_counts": (k, f)}
-        for name, shape in arrays.items():
-            if name in ds:
-                value = ds[name].values
-                if value.shape != shape or not np.all(np.isfinite(value)) or np.any(value < 0):
-                    raise ValueError(f"{path}: {name} must be {shape} non-negative and finite, got shape {value.shape}")
-        if not np.all(ds["counts"].values == np.round(ds["counts"].values)):
-            raise ValueError(f"{path}: counts must be integers")
-        with computing_in(agent.precision):
-            agent.state = jax.tree.unflatten(treedef, [jnp.asarray(v) for v in loaded])
-        _check_state_invariants(agent, ds, path)
-        agent.counts = ds["counts"].values.astype(np.int64)
-        agent.reward_sums = ds["reward_sums"].values.astype(float)
-        if "label_counts" in ds:
-            agent.label_counts = ds["label_counts"].values.astype(np.int64)
-        if "log_choice" in ds:
-            agent.decisions = _read_decisions(ds, agent, path)
-        agent.unlogged_observations = int(config.get("unlogged_observations", 0))
-        return agent
+        return agent_from_dataset(cls, open_netcdf(path, "agent file"), path)

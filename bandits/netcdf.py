@@ -43,7 +43,7 @@ def open_netcdf(path, what: str, *, hint: str | None = None, load: bool = True) 
 FORMAT_ATTR = "aif_cmab_format"
 #: The format version this code writes and reads, per kind of file. A file without the attribute was
 #: written before formats were versioned, and is version 1.
-FORMAT_VERSIONS = {"results": 1, "instance": 1, "scene": 1, "analysis": 1, "agent": 3, "log": 1}  # a sweep cell is a results file
+FORMAT_VERSIONS = {"results": 1, "instance": 1, "scene": 1, "analysis": 1, "agent": 4, "log": 1}  # a sweep cell is a results file
 
 
 def format_stamp(kind: str) -> dict:

@@ -30,6 +30,20 @@ POLICIES = {
 }
 
 
+def policy_kind(policy) -> str:
+    """The registry name of ``policy``'s class (``"egreedy"`` for ``EpsilonGreedy(statistics="running")`` too).
+
+    Raises
+    ------
+    ValueError
+        For an object of a class that is not registered in :data:`POLICIES`.
+    """
+    for name, cls in POLICIES.items():
+        if type(policy) is cls:
+            return name
+    raise ValueError(f"policy {policy!r} is not one of the registered policies {', '.join(POLICIES)}")
+
+
 def make_policy(name: str, **hyperparameters):
     """Build the policy called ``name`` (see :data:`POLICIES`).
 

@@ -224,7 +224,7 @@ def _saved_agent(tmp_path):
         (lambda ds: ds.rename({"state.cov": "state.covariance"}), "state.covariance, state.mean\\) is not the state"),
         (
             lambda ds: ds.assign_attrs(aif_cmab_format="agent/2"),
-            "agent format 2, written by an older aif-cmab; this aif-cmab reads agent format 3",
+            "agent format 2, written by an older aif-cmab; this aif-cmab reads agent format 4",
         ),
         (lambda ds: ds.assign_attrs(aif_cmab_format="agent/7"), "agent format 7, written by another aif-cmab"),
         (lambda ds: ds.assign_attrs(aif_cmab_format="results/1"), "is marked as a results file \\(results/1\\), not agent"),
@@ -238,6 +238,27 @@ def test_an_edited_agent_file_is_a_clear_error(tmp_path, edit, message):
     edit(ds).to_netcdf(edited, engine="netcdf4")
     with pytest.raises(ValueError, match=message):
         Agent.load(edited)
+
+
+def test_an_agent_file_lacking_any_key_or_array_its_format_writes_is_refused_by_name(tmp_path):
+    """Format 4 writes every configuration key and bookkeeping array (bandits.agent_file), and load fills no default."""
+    from bandits.agent_file import ARRAYS, CONFIG_KEYS
+
+    path, ds = _saved_agent(tmp_path)
+    config = json.loads(ds.attrs["aif_cmab_agent"])
+    assert tuple(config) == CONFIG_KEYS
+    assert set(ARRAYS) <= set(ds.data_vars)
+    edited = tmp_path / "edited.nc"
+    for key in CONFIG_KEYS:
+        short = {k: v for k, v in config.items() if k != key}
+        ds.assign_attrs(aif_cmab_agent=json.dumps(short)).to_netcdf(edited, engine="netcdf4")
+        with pytest.raises(ValueError, match=f"not a complete agent file \\(missing {key}\\)"):
+            Agent.load(edited)
+    for name in ARRAYS:
+        ds.drop_vars(name).to_netcdf(edited, engine="netcdf4")
+        with pytest.raises(ValueError, match=f"not a complete agent file \\(missing {name}\\)"):
+            Agent.load(edited)
+    assert Agent.load(path).to_dataset().identical(ds)
 
 
 @pytest.mark.parametrize("content", [b"", b"garbage, not netCDF", None])
