@@ -176,6 +176,7 @@ def results_dataset(simulation: Simulation):
         simulation.targets,
         config,
         extra_attrs={"scenario": spec.name, "policy_params": {n: repr(p) for n, p in policies.items()}},
+        policies=policies,
     )
 
 

@@ -56,7 +56,7 @@ def plot_regret_split(ds: xr.Dataset, path, title: str = "", variable: str = "re
         reg = ds[variable].sel(policy=name).values
         final = reg[:, -1]
         high = final > final.mean()
-        own = policy_style(name)["color"] or "grey"
+        own = policy_style(name, ds)["color"] or "grey"
         for group, colour, label in ((high, "tab:cyan", "above mean"), (~high, own, "below mean")):
             if not group.any():
                 continue
@@ -92,7 +92,7 @@ def plot_choice_traces(ds: xr.Dataset, path, policies=("aif", "softmax"), title:
             ax = axes[i, j]
             ax.scatter(steps, best_arm[run], s=28, facecolors="none", edgecolors="lightgrey", label="oracle's arm")
             ax.scatter(
-                steps, ds["choice"].sel(policy=name).values[run], s=8, color=policy_style(name)["color"] or "k", label=f"{name}'s arm"
+                steps, ds["choice"].sel(policy=name).values[run], s=8, color=policy_style(name, ds)["color"] or "k", label=f"{name}'s arm"
             )
             for t in _switches(ds):
                 ax.axvline(t + 0.5, color="green", ls=":", lw=1)

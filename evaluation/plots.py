@@ -25,10 +25,13 @@ REGRET_LABELS = {
 }
 
 
-def policy_style(name: str) -> dict:
-    """Colour of a policy (its base name's for a variant such as ``egreedy (running)``), dashed for a variant."""
-    base, _, variant = str(name).partition(" (")
-    return {"color": COLORS.get(base), "ls": "--" if variant else "-"}
+def policy_style(name: str, ds: xr.Dataset | None = None) -> dict:
+    """Colour of the policy labelled ``name`` (of results ``ds``): its kind's, dashed for a classic policy on the
+    running mean (:func:`evaluation.results.policy_facts`)."""
+    from evaluation.results import policy_facts
+
+    facts = policy_facts(ds, name)
+    return {"color": COLORS.get(facts["kind"]), "ls": "--" if facts["statistics"] == "running" else "-"}
 
 
 def regret_label(variable: str) -> str:
@@ -46,7 +49,7 @@ def plot_cumulative_regret(ds: xr.Dataset, out=None, *, title: str | None = None
     for name in ds["policy"].values:
         reg = ds[variable].sel(policy=name)
         mean, sd = reg.mean("run").values, reg.std("run").values
-        style = policy_style(name)
+        style = policy_style(name, ds)
         (line,) = ax.plot(steps, mean, label=str(name), lw=2, **style)
         ax.fill_between(steps, mean - sd, mean + sd, color=line.get_color(), alpha=0.12)
     if "target_name" in ds and len(set(ds["target_name"].values)) > 1:

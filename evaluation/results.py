@@ -68,8 +68,63 @@ def package_versions() -> dict:
     return out
 
 
-def to_dataset(instance, draws, results: dict, preferences, targets, config, extra_attrs=None) -> xr.Dataset:
-    """Assemble the results of :func:`evaluation.runner.run_experiment` into a Dataset."""
+def policy_coordinates(policies: dict, backend: str) -> dict:
+    """What each policy of a results file is, as coordinates along ``policy`` (so no reader parses a label).
+
+    ``policy_kind`` the registry name (``"egreedy"`` for the label ``"egreedy (running)"``), ``policy_statistics``
+    what a classic policy's mean rewards come from (``"target"`` or ``"running"``; ``""`` for the others),
+    ``policy_backend`` the back-end of the beliefs it decides from (``""`` for a policy without beliefs),
+    ``policy_approximation`` the EFE approximation of an active-inference policy (``""`` otherwise).
+    A policy object of an unregistered class is named by its class.
+    """
+    from bandits.policies import policy_kind
+
+    def kind(policy):
+        try:
+            return policy_kind(policy)
+        except ValueError:
+            return type(policy).__name__
+
+    values = {
+        "policy_kind": [kind(p) for p in policies.values()],
+        "policy_statistics": [str(getattr(p, "statistics", "")) for p in policies.values()],
+        "policy_backend": [backend if getattr(p, "uses_belief", False) else "" for p in policies.values()],
+        "policy_approximation": [str(p.method) if kind(p) == "aif" else "" for p in policies.values()],
+    }
+    return {name: ("policy", np.asarray(v, dtype=str)) for name, v in values.items()}
+
+
+#: The classic policies, whose mean rewards come from the current target's statistics or the running mean.
+CLASSIC_KINDS = ("ucb", "egreedy", "softmax")
+
+
+def policy_facts(ds: xr.Dataset, name) -> dict:
+    """``{"kind", "statistics", "backend", "approximation"}`` of the policy labelled ``name`` in results ``ds``.
+
+    Read from the file's :func:`policy_coordinates`. A results file written
+    before them has none; its policy is then read from the label, the one
+    place a label is parsed (``"egreedy (running)"``: kind ``egreedy`` on the
+    running mean), and the back-end from its configuration (the
+    approximation is then unknown, ``""``). ``ds=None`` reads the label alone.
+    """
+    if ds is not None and "policy_kind" in ds.coords:
+        return {key: str(ds[f"policy_{key}"].sel(policy=name).item()) for key in ("kind", "statistics", "backend", "approximation")}
+    base, _, variant = str(name).partition(" (")
+    statistics = ("running" if variant.startswith("running") else "target") if base in CLASSIC_KINDS else ""
+    backend = ""
+    if ds is not None and base in ("aif", "ts", "ids", "bayes-ucb"):
+        try:
+            backend = str(json.loads(ds.attrs.get("config", "{}")).get("backend", ""))
+        except (json.JSONDecodeError, AttributeError):
+            backend = ""
+    return {"kind": base, "statistics": statistics, "backend": backend, "approximation": ""}
+
+
+def to_dataset(instance, draws, results: dict, preferences, targets, config, extra_attrs=None, policies: dict | None = None) -> xr.Dataset:
+    """Assemble the results of :func:`evaluation.runner.run_experiment` into a Dataset.
+
+    ``policies`` (label -> policy object, as given to the runner) adds :func:`policy_coordinates`.
+    """
     names = list(results)
     psi = np.asarray(draws.psi)
     outcomes_all = np.asarray(draws.outcomes)
@@ -116,6 +171,8 @@ def to_dataset(instance, draws, results: dict, preferences, targets, config, ext
             "outcome": list(instance.label_names),
         },
     )
+    if policies is not None:
+        ds = ds.assign_coords(policy_coordinates({n: policies[n] for n in names}, config.backend))
     ds["target_name"] = ("step", np.asarray(instance.label_names)[np.asarray(targets)])
     ds["regret"].attrs["long_name"] = "pseudo-regret psi*_t - psi_{a_t,t}"
     for name, text in REGRETS.items():
