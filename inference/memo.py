@@ -12,6 +12,7 @@ matches an object built from the old entry. A key that cannot be hashed
 builds anew every time.
 """
 
+import threading
 from collections import OrderedDict
 from collections.abc import Callable
 
@@ -50,6 +51,11 @@ def frozen(value):
     return value
 
 
+#: Guards every store's reads and writes (sweep cells may run in threads); ``build()`` runs outside it, so two threads
+#: may both build an object on a simultaneous miss, and the first stored is kept.
+_LOCK = threading.Lock()
+
+
 def remember(store: OrderedDict, limit: int, key, build: Callable):
     """``store[key]``, made by ``build()`` on a miss; the least recently used entries beyond ``limit`` are dropped.
 
@@ -57,10 +63,13 @@ def remember(store: OrderedDict, limit: int, key, build: Callable):
     """
     if key is None or not hashable(key):
         return build()
-    if key in store:
-        store.move_to_end(key)
-        return store[key]
-    value = store[key] = build()
-    while len(store) > limit:
-        store.popitem(last=False)
+    with _LOCK:
+        if key in store:
+            store.move_to_end(key)
+            return store[key]
+    value = build()
+    with _LOCK:
+        value = store.setdefault(key, value)
+        while len(store) > limit:
+            store.popitem(last=False)
     return value
