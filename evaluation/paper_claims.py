@@ -78,12 +78,8 @@ def knowledge(name, ds: xr.Dataset | None = None) -> str:
     facts = policy_facts(ds, name)
     if facts["statistics"] == "running":
         return KNOWLEDGE["running"]
-    text = KNOWLEDGE.get(facts["kind"], "see its docstring")
-    ran = [
-        f"back-end `{facts['backend']}`" if facts["backend"] else "",
-        f"EFE `{facts['approximation']}`" if facts["approximation"] else "",
-    ]
-    return text + (f" ({', '.join(r for r in ran if r)})" if any(ran) else "")
+    ran = [f"{what} `{facts[key]}`" for what, key in (("back-end", "backend"), ("EFE", "approximation")) if facts[key]]
+    return KNOWLEDGE.get(facts["kind"], "see its docstring") + (f" ({', '.join(ran)})" if ran else "")
 
 
 def _labels(ds: xr.Dataset, kinds, statistics: str | None = None) -> list[str]:

@@ -77,19 +77,16 @@ def policy_coordinates(policies: dict, backend: str) -> dict:
     ``policy_approximation`` the EFE approximation of an active-inference policy (``""`` otherwise).
     A policy object of an unregistered class is named by its class.
     """
-    from bandits.policies import policy_kind
+    from bandits.policies import POLICIES
 
-    def kind(policy):
-        try:
-            return policy_kind(policy)
-        except ValueError:
-            return type(policy).__name__
-
+    named = {cls: name for name, cls in POLICIES.items()}
+    objects = list(policies.values())
+    kinds = [named.get(type(p), type(p).__name__) for p in objects]
     values = {
-        "policy_kind": [kind(p) for p in policies.values()],
-        "policy_statistics": [str(getattr(p, "statistics", "")) for p in policies.values()],
-        "policy_backend": [backend if getattr(p, "uses_belief", False) else "" for p in policies.values()],
-        "policy_approximation": [str(p.method) if kind(p) == "aif" else "" for p in policies.values()],
+        "policy_kind": kinds,
+        "policy_statistics": [str(getattr(p, "statistics", "")) for p in objects],
+        "policy_backend": [backend if getattr(p, "uses_belief", False) else "" for p in objects],
+        "policy_approximation": [str(p.method) if kind == "aif" else "" for p, kind in zip(objects, kinds)],
     }
     return {name: ("policy", np.asarray(v, dtype=str)) for name, v in values.items()}
 
@@ -111,8 +108,10 @@ def policy_facts(ds: xr.Dataset, name) -> dict:
         return {key: str(ds[f"policy_{key}"].sel(policy=name).item()) for key in ("kind", "statistics", "backend", "approximation")}
     base, _, variant = str(name).partition(" (")
     statistics = ("running" if variant.startswith("running") else "target") if base in CLASSIC_KINDS else ""
+    from bandits.policies import POLICIES
+
     backend = ""
-    if ds is not None and base in ("aif", "ts", "ids", "bayes-ucb"):
+    if ds is not None and getattr(POLICIES.get(base), "uses_belief", False):
         try:
             backend = str(json.loads(ds.attrs.get("config", "{}")).get("backend", ""))
         except (json.JSONDecodeError, AttributeError):

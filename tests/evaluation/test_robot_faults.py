@@ -539,7 +539,7 @@ def test_a_long_command_stops_soon_after_a_signal_even_inside_compiled_work(tmp_
 
 _SWALLOWED_INTERRUPT = """
 import signal, sys, time
-from bandits.files import raise_terminated
+from bandits.files import Terminated, raise_terminated
 from evaluation.cli.main import _redeliver_swallowed_interrupts
 
 signal.signal(signal.SIGTERM, raise_terminated)
@@ -555,12 +555,12 @@ class RaisesInDel:  # what a signal arriving inside JAX's gc callback looks like
 
 
 RaisesInDel(ValueError("an ordinary unraisable error"))  # the previous hook still prints this one
-for error in (KeyboardInterrupt, "terminated"):
+for error in (KeyboardInterrupt(), Terminated()):
     try:
-        RaisesInDel(KeyboardInterrupt() if error is KeyboardInterrupt else __import__("bandits.files").files.Terminated())
+        RaisesInDel(error)  # dropped at once: __del__ raises where Python cannot propagate it
         start = time.monotonic()
-        while time.monotonic() - start < 10:
-            pass
+        while time.monotonic() - start < 10:  # the main thread runs bytecode, where a redelivered signal lands
+            time.sleep(0.01)
         print("went on")
     except BaseException as err:
         print("stopped by", type(err).__name__)
@@ -569,7 +569,7 @@ for error in (KeyboardInterrupt, "terminated"):
 
 def test_an_interrupt_swallowed_inside_a_gc_callback_is_delivered_again_not_printed():
     """The last stop's CI failure: SIGINT landed in JAX's ``_xla_gc_callback``; Python printed "Exception ignored" and a
-    traceback. The CLI's unraisable hook re-raises it at the next bytecode instead, so the command stops in order."""
+    traceback. The CLI's unraisable hook raises it again in the main thread 20 ms later, so the command stops in order."""
     import subprocess
     import sys
 
