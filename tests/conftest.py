@@ -47,3 +47,57 @@ def small_instance_ds(small_scene):
     from bandits.scene import build_instance
 
     return build_instance(small_scene, n_sites=3, site_size=(100, 80), n_steps=3000)
+
+
+# A worker that dies in native code (a C++ abort in XLA, a segfault) is reported by pytest-xdist only as
+# "worker crashed"; Python's fault handler prints its stacks to stderr, amid the progress dots, and a log cut
+# to its tail (CI's) loses them. Each worker writes its fault dump to a file instead, and the controller
+# prints every non-empty dump at the end of the run.
+_FAULT_DIR = "AIF_CMAB_TEST_FAULT_DIR"
+
+
+def pytest_configure(config):
+    if not os.environ.get("PYTEST_XDIST_WORKER") and _FAULT_DIR not in os.environ:
+        os.environ[_FAULT_DIR] = __import__("tempfile").mkdtemp(prefix="aif-cmab-faults-")
+
+
+def pytest_sessionstart(session):
+    worker, folder = os.environ.get("PYTEST_XDIST_WORKER"), os.environ.get(_FAULT_DIR)
+    if worker and folder:
+        import faulthandler
+
+        session.config._fault_file = open(os.path.join(folder, f"{worker}-{os.getpid()}.log"), "w")  # noqa: SIM115 (open until exit)
+        faulthandler.enable(file=session.config._fault_file, all_threads=True)
+
+
+def pytest_terminal_summary(terminalreporter):
+    folder = os.environ.get(_FAULT_DIR)
+    if os.environ.get("PYTEST_XDIST_WORKER") or not folder or not os.path.isdir(folder):
+        return
+    for name in sorted(os.listdir(folder)):
+        text = open(os.path.join(folder, name)).read()  # noqa: SIM115
+        if text.strip():
+            terminalreporter.section(f"fault dump of worker {name.removesuffix('.log')}", red=True)
+            terminalreporter.write(_innermost_frames(text))
+
+
+def _innermost_frames(dump: str, keep: int = 14) -> str:
+    """A fault dump with each thread's stack cut to its ``keep`` innermost frames (they come first) and no module list."""
+    lines, frames = [], 0
+    for line in dump.splitlines():
+        if line.startswith("Extension modules:"):
+            continue
+        if not line.startswith("  File "):
+            frames = 0
+        elif (frames := frames + 1) > keep:
+            if frames == keep + 1:
+                lines.append("  ...")
+            continue
+        lines.append(line)
+    return "\n".join(lines) + "\n"
+
+
+def pytest_unconfigure(config):
+    folder = os.environ.get(_FAULT_DIR)
+    if not os.environ.get("PYTEST_XDIST_WORKER") and folder:
+        __import__("shutil").rmtree(folder, ignore_errors=True)
