@@ -31,6 +31,8 @@ from inference.outcome_integrals import APPROXIMATIONS, OutcomeIntegrals, Outcom
 from inference.predictive import outcome_moments
 from inference.validation import check_context, is_concrete
 
+#: The EFE approximations registered when this module was imported (the built-in five); checks read the live
+#: registry, :data:`inference.outcome_integrals.APPROXIMATIONS`, which may have gained entries since.
 METHODS = tuple(APPROXIMATIONS)
 
 

@@ -9,9 +9,9 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 
-from bandits.efe import METHODS, all_arms_efe
+from bandits.efe import all_arms_efe
 from bandits.policies.base import DecisionView, PolicyInfo, sample_arm, traced_hyperparameters
-from inference.outcome_integrals import OutcomeIntegrals, get_integrals, sample_count
+from inference.outcome_integrals import APPROXIMATIONS, OutcomeIntegrals, get_integrals, sample_count
 
 
 @traced_hyperparameters("gamma")
@@ -24,7 +24,7 @@ class ActiveInference:
     gamma : float
         Precision of the action distribution (paper: 30).
     method : str
-        EFE approximation, one of :data:`bandits.efe.METHODS`: ``laplace``
+        EFE approximation, one of :data:`inference.outcome_integrals.APPROXIMATIONS`: ``laplace``
         (the paper's), ``mc``, ``unscented``, ``probit``, ``laplace-bridge``.
     n_samples : int
         Logit draws per arm when ``method="mc"`` (a sample belief uses its own draws).
@@ -43,8 +43,8 @@ class ActiveInference:
     uses_belief = True
 
     def __post_init__(self):
-        if self.method not in METHODS:
-            raise ValueError(f"unknown EFE approximation {self.method!r}; choose one of {', '.join(METHODS)}")
+        if self.method not in APPROXIMATIONS:
+            raise ValueError(f"unknown EFE approximation {self.method!r}; choose one of {', '.join(APPROXIMATIONS)}")
         if not 0 < self.gamma < float("inf"):
             raise ValueError(f"gamma must be positive and finite, got {self.gamma}")
         if self.n_samples <= 0:

@@ -3,8 +3,8 @@
 import json
 import time
 
-from evaluation.cli.catalog import APPROXIMATION_NAMES as ALL_APPROXIMATIONS
 from evaluation.cli.common import backend_help, named_instance, parse_options
+from inference.outcome_integrals import APPROXIMATIONS as ALL_APPROXIMATIONS
 
 #: ``--quick``'s approximations: the paper's (laplace) and the reference's rule (mc); with the back-ends laplace
 #: (the model's default) and nuts, the paper's pair and the reference pair, each through every stage.
@@ -45,7 +45,7 @@ def add_parser(sub) -> None:
     efe.add_argument(
         "--approximations",
         default=None,
-        help="EFE approximations (default: all five, laplace,mc,unscented,probit,laplace-bridge; --quick: laplace,mc)",
+        help=f"EFE approximations (default: all registered, {','.join(ALL_APPROXIMATIONS)}; --quick: {','.join(QUICK_APPROXIMATIONS)})",
     )
     efe.add_argument("--reference-draws", type=int, default=500, help="reference NUTS draws per chain, 2 chains (default: 500)")
     efe.add_argument(

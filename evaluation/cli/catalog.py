@@ -4,12 +4,13 @@
 ``--policies`` or ``--instance`` answer from these tables in a
 fraction of a second; importing the registries would load JAX and NumPyro
 first (one to several seconds). The tables repeat what the registries hold
-(:data:`models.MODELS`, :data:`inference.outcome_integrals.APPROXIMATIONS`,
-:data:`bandits.environment.MODES`, the instance names of
+(:data:`models.MODELS`, :data:`bandits.environment.MODES`, the instance names of
 :mod:`bandits.scene.default`; the policies are
 :data:`evaluation.scenarios.DEFAULT_POLICIES`), with the same error
 messages; ``tests/evaluation/test_catalog.py`` checks that they agree, so a
-registry changed without its table here fails the suite.
+registry changed without its table here fails the suite. The EFE
+approximations need no copy: their registry
+(:data:`inference.outcome_integrals.APPROXIMATIONS`) is data and imports no JAX.
 
 A model registered in this process (:func:`models.register_model`, for a
 programmatic ``main([...])`` call) is seen as well: once ``models.registry``
@@ -20,9 +21,8 @@ import sys
 from typing import NamedTuple
 
 from evaluation.scenarios import DEFAULT_POLICIES
+from inference.outcome_integrals import APPROXIMATIONS
 
-#: The EFE approximations (:data:`inference.outcome_integrals.APPROXIMATIONS`).
-APPROXIMATION_NAMES = ("laplace", "mc", "unscented", "probit", "laplace-bridge")
 #: The outcome modes of the environment (:data:`bandits.environment.MODES`).
 MODES = ("label", "model")
 #: The instances known by name (:data:`bandits.scene.default.INSTANCE_NAMES`).
@@ -88,8 +88,13 @@ def check_model_name(name: str | None) -> None:
 def check_approximation_name(name: str | None) -> None:
     """Raise ``ValueError`` for an unknown EFE approximation (``None`` accepted), as
     :func:`inference.outcome_integrals.get_integrals` does."""
-    if name is not None and name not in APPROXIMATION_NAMES:
-        raise ValueError(f"unknown EFE approximation {name!r}; choose one of {', '.join(APPROXIMATION_NAMES)}")
+    if name is not None and name not in APPROXIMATIONS:
+        raise ValueError(f"unknown EFE approximation {name!r}; choose one of {', '.join(APPROXIMATIONS)}")
+
+
+def approximation_help(default: str | None = "laplace") -> str:
+    """The approximations for a ``--efe``-style help text, each with its description, from the registry."""
+    return "; ".join(f"{name}{' (default)' if name == default else ''}: {entry.description}" for name, entry in APPROXIMATIONS.items())
 
 
 def check_mode(mode: str | None) -> None:

@@ -1,5 +1,7 @@
 """Helpers that several commands share: ``KEY=VALUE`` options and instances by name."""
 
+from evaluation.cli import catalog
+
 
 def parse_options(pairs, flag: str = "--backend-option") -> dict:
     """``["num_samples=200", "guide=normal", "contrast=false"]`` -> ``{"num_samples": 200, "guide": "normal", "contrast": False}``.
@@ -83,7 +85,7 @@ def add_replay_arguments(parser) -> None:
     parser.add_argument(
         "--efe",
         default="laplace",
-        help="EFE approximation of the replayed predictive and ambiguity: laplace (default), mc, unscented, probit, laplace-bridge",
+        help=f"EFE approximation of the replayed predictive and ambiguity: {catalog.approximation_help()}",
     )
     parser.add_argument("--seed", type=int, default=0, help="PRNG seed of the replay and the sampler (default: 0)")
 
@@ -92,7 +94,6 @@ def check_replay_arguments(args) -> None:
     """The JAX-free checks of :func:`add_replay_arguments`' options."""
     import math
 
-    from evaluation.cli import catalog
     from inference.backends import check_backend
     from inference.validation import check_seed
 

@@ -55,7 +55,6 @@ def test_the_listing_prints_each_model_with_its_hyperparameters(capsys):
 
 
 def test_the_name_tables_are_the_registries():
-    assert catalog.APPROXIMATION_NAMES == tuple(APPROXIMATIONS)
     assert catalog.MODES == tuple(MODES)
     assert catalog.INSTANCE_NAMES == tuple(INSTANCE_NAMES)
 
