@@ -45,6 +45,7 @@ import numpy as np
 import xarray as xr
 
 from bandits import netcdf
+from bandits.policies import classic_kinds
 from evaluation.metrics import best_sites, oracle_reward, pseudo_regret, site_regret
 
 #: The regrets a results file holds, the paper's first (the headline); name -> what it is.
@@ -77,9 +78,9 @@ def policy_coordinates(policies: dict, backend: str) -> dict:
     ``policy_approximation`` the EFE approximation of an active-inference policy (``""`` otherwise).
     A policy object of an unregistered class is named by its class.
     """
-    from bandits.policies import POLICIES
+    from bandits.policies import POLICIES, policy_class
 
-    named = {cls: name for name, cls in POLICIES.items()}
+    named = {policy_class(name): name for name in POLICIES}
     objects = list(policies.values())
     kinds = [named.get(type(p), type(p).__name__) for p in objects]
     values = {
@@ -91,8 +92,9 @@ def policy_coordinates(policies: dict, backend: str) -> dict:
     return {name: ("policy", np.asarray(v, dtype=str)) for name, v in values.items()}
 
 
-#: The classic policies, whose mean rewards come from the current target's statistics or the running mean.
-CLASSIC_KINDS = ("ucb", "egreedy", "softmax")
+#: The classic policies, whose mean rewards come from the current target's statistics or the running mean: the
+#: entries of :data:`bandits.policies.POLICIES` with ``statistics`` (ucb, egreedy, softmax).
+CLASSIC_KINDS = classic_kinds()
 
 
 def policy_facts(ds: xr.Dataset, name) -> dict:

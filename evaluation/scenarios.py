@@ -22,9 +22,11 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-# The names of the policies a scenario runs by default (bandits.policies.POLICIES, checked by a test):
-# written here so that finding and naming scenarios imports no JAX (the CLI's --help stays cheap).
-DEFAULT_POLICIES = ("aif", "ts", "ucb", "egreedy", "softmax", "oracle", "ids", "bayes-ucb")
+from bandits.policies import POLICIES
+
+#: The policies a scenario runs by default: every built-in entry of the registry (a JAX-free table, so finding
+#: and naming scenarios stays cheap); one registered later runs when a scenario or ``--policies`` names it.
+DEFAULT_POLICIES = tuple(POLICIES)
 
 _TOP_KEYS = {
     "name",

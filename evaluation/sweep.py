@@ -42,14 +42,14 @@ from pathlib import Path
 import xarray as xr
 
 from bandits.files import write_json
-from bandits.policies import POLICIES
+from bandits.policies import POLICIES, policy_class
 
 RUN_PARAMETERS = ("scenario", "policy", "backend", "mode", "seed", "n_runs", "n_steps", "instance")
 CELL_ATTR = "sweep_cell"
 
 
 def _policy_parameters() -> dict:
-    return {name: {f.name for f in dataclasses.fields(cls)} for name, cls in POLICIES.items()}
+    return {name: {f.name for f in dataclasses.fields(policy_class(name))} for name in POLICIES}
 
 
 def load_spec(path) -> dict:

@@ -7,27 +7,90 @@ hit rate of the current target, from per-arm label counts) or ``"running"``
 (the running mean of rewards as collected, the paper's form).
 """
 
-from bandits.policies.active_inference import ActiveInference
-from bandits.policies.base import STATISTICS, DecisionView, PolicyInfo, decision_view
-from bandits.policies.bayes_ucb import BayesUCB
-from bandits.policies.boltzmann import Boltzmann
-from bandits.policies.epsilon_greedy import EpsilonGreedy
-from bandits.policies.information_directed import InformationDirectedSampling
-from bandits.policies.oracle import Oracle
-from bandits.policies.thompson import ThompsonSampling
-from bandits.policies.ucb import UCB
+import importlib
+from collections.abc import Callable
+from typing import NamedTuple
 
-#: CLI name -> policy class with the paper's hyperparameters as defaults.
-POLICIES = {
-    "aif": ActiveInference,
-    "ts": ThompsonSampling,
-    "ucb": UCB,
-    "egreedy": EpsilonGreedy,
-    "softmax": Boltzmann,
-    "oracle": Oracle,
-    "ids": InformationDirectedSampling,
-    "bayes-ucb": BayesUCB,
+from inference._lazy import lazy_exports
+
+
+class PolicyEntry(NamedTuple):
+    """A registered policy.
+
+    Attributes
+    ----------
+    description : str
+        One line with the paper's hyperparameters, shown by the CLI's help.
+    factory : str or callable
+        ``"module:Class"`` (imported when a policy is made) or the class itself.
+    uses_belief, uses_truth : bool
+        The class's own flags (:mod:`bandits.policies.base`), here so that
+        naming and sorting policies imports nothing; the conformance suite
+        holds them equal to the class's.
+    statistics : bool
+        A classic policy that takes ``statistics="target"`` or ``"running"``.
+    """
+
+    description: str
+    factory: str | Callable
+    uses_belief: bool
+    uses_truth: bool = False
+    statistics: bool = False
+
+
+#: CLI name -> policy, whose class has the paper's hyperparameters as defaults.
+POLICIES: dict[str, PolicyEntry] = {
+    "aif": PolicyEntry("active inference, gamma=30", "bandits.policies.active_inference:ActiveInference", uses_belief=True),
+    "ts": PolicyEntry("Thompson sampling", "bandits.policies.thompson:ThompsonSampling", uses_belief=True),
+    "ucb": PolicyEntry("UCB, c=0.8", "bandits.policies.ucb:UCB", uses_belief=False, statistics=True),
+    "egreedy": PolicyEntry(
+        "epsilon-greedy, epsilon=0.3", "bandits.policies.epsilon_greedy:EpsilonGreedy", uses_belief=False, statistics=True
+    ),
+    "softmax": PolicyEntry("Boltzmann, tau=0.1", "bandits.policies.boltzmann:Boltzmann", uses_belief=False, statistics=True),
+    "oracle": PolicyEntry("knows Theta*", "bandits.policies.oracle:Oracle", uses_belief=False, uses_truth=True),
+    "ids": PolicyEntry(
+        "information-directed sampling", "bandits.policies.information_directed:InformationDirectedSampling", uses_belief=True
+    ),
+    "bayes-ucb": PolicyEntry("Bayes-UCB, c=0", "bandits.policies.bayes_ucb:BayesUCB", uses_belief=True),
 }
+
+
+def register_policy(name: str, entry: PolicyEntry, *, replace: bool = False) -> PolicyEntry:
+    """Add ``entry`` to :data:`POLICIES` under ``name`` (``replace=True`` to change a registered one).
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is taken and ``replace`` is False, or ``entry`` is not a :class:`PolicyEntry`.
+    """
+    if not isinstance(entry, PolicyEntry):
+        raise ValueError(f"a policy is registered as a PolicyEntry, got {type(entry).__name__}")
+    if name in POLICIES and not replace and POLICIES[name] != entry:
+        raise ValueError(f"a policy called {name!r} is registered already (pass replace=True)")
+    POLICIES[name] = entry
+    return entry
+
+
+def policy_class(name: str) -> type:
+    """The class of the policy ``name``, its module imported now.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name; the message lists the known ones.
+    """
+    if name not in POLICIES:
+        raise ValueError(f"unknown policy {name!r}; choose from {', '.join(POLICIES)}")
+    factory = POLICIES[name].factory
+    if not isinstance(factory, str):
+        return factory
+    module, _, attribute = factory.partition(":")
+    return getattr(importlib.import_module(module), attribute)
+
+
+def classic_kinds() -> tuple[str, ...]:
+    """The registered policies that take ``statistics`` (their mean rewards from the target's hit rate or the running mean)."""
+    return tuple(name for name, entry in POLICIES.items() if entry.statistics)
 
 
 def policy_kind(policy) -> str:
@@ -38,8 +101,8 @@ def policy_kind(policy) -> str:
     ValueError
         For an object of a class that is not registered in :data:`POLICIES`.
     """
-    for name, cls in POLICIES.items():
-        if type(policy) is cls:
+    for name in POLICIES:
+        if type(policy) is policy_class(name):
             return name
     raise ValueError(f"policy {policy!r} is not one of the registered policies {', '.join(POLICIES)}")
 
@@ -52,9 +115,7 @@ def make_policy(name: str, **hyperparameters):
     ValueError
         For an unknown name; the message lists the known ones.
     """
-    if name not in POLICIES:
-        raise ValueError(f"unknown policy {name!r}; choose from {', '.join(POLICIES)}")
-    return POLICIES[name](**hyperparameters)
+    return policy_class(name)(**hyperparameters)
 
 
 def parse_policies(spec: str, extra=()) -> list[str]:
@@ -80,20 +141,32 @@ def parse_policies(spec: str, extra=()) -> list[str]:
     return names
 
 
+#: Public name -> the module that defines it (imported on first use: :mod:`inference._lazy`).
+_EXPORTS = {
+    "ActiveInference": "bandits.policies.active_inference",
+    "BayesUCB": "bandits.policies.bayes_ucb",
+    "Boltzmann": "bandits.policies.boltzmann",
+    "EpsilonGreedy": "bandits.policies.epsilon_greedy",
+    "InformationDirectedSampling": "bandits.policies.information_directed",
+    "Oracle": "bandits.policies.oracle",
+    "ThompsonSampling": "bandits.policies.thompson",
+    "UCB": "bandits.policies.ucb",
+    "STATISTICS": "bandits.policies.base",
+    "DecisionView": "bandits.policies.base",
+    "PolicyInfo": "bandits.policies.base",
+    "decision_view": "bandits.policies.base",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+
 __all__ = [
     "POLICIES",
-    "STATISTICS",
-    "ActiveInference",
-    "BayesUCB",
-    "Boltzmann",
-    "DecisionView",
-    "EpsilonGreedy",
-    "InformationDirectedSampling",
-    "Oracle",
-    "PolicyInfo",
-    "ThompsonSampling",
-    "UCB",
-    "decision_view",
+    "PolicyEntry",
+    "classic_kinds",
     "make_policy",
     "parse_policies",
+    "policy_class",
+    "policy_kind",
+    "register_policy",
+    *_EXPORTS,
 ]

@@ -2,15 +2,15 @@
 
 ``aif-cmab models`` and a wrong ``--model``, ``--efe``, ``--mode``,
 ``--policies`` or ``--instance`` answer from these tables in a
-fraction of a second; importing the registries would load JAX and NumPyro
-first (one to several seconds). The tables repeat what the registries hold
-(:data:`models.MODELS`, :data:`bandits.environment.MODES`, the instance names of
-:mod:`bandits.scene.default`; the policies are
-:data:`evaluation.scenarios.DEFAULT_POLICIES`), with the same error
-messages; ``tests/evaluation/test_catalog.py`` checks that they agree, so a
-registry changed without its table here fails the suite. The EFE
-approximations need no copy: their registry
-(:data:`inference.outcome_integrals.APPROXIMATIONS`) is data and imports no JAX.
+fraction of a second. The registries that are data import no JAX, and the
+checks read them: the policies (:data:`bandits.policies.POLICIES`), the EFE
+approximations (:data:`inference.outcome_integrals.APPROXIMATIONS`) and the
+back-ends. The others would load JAX and NumPyro first (one to several
+seconds), so their names are repeated here (:data:`models.MODELS`,
+:data:`bandits.environment.MODES`, the instance names of
+:mod:`bandits.scene.default`), with the same error messages;
+``tests/evaluation/test_catalog.py`` checks that they agree, so a registry
+changed without its table here fails the suite.
 
 A model registered in this process (:func:`models.register_model`, for a
 programmatic ``main([...])`` call) is seen as well: once ``models.registry``
@@ -20,7 +20,7 @@ is loaded, the registry itself is the catalogue.
 import sys
 from typing import NamedTuple
 
-from evaluation.scenarios import DEFAULT_POLICIES
+from bandits.policies import POLICIES
 from inference.outcome_integrals import APPROXIMATIONS
 
 #: The outcome modes of the environment (:data:`bandits.environment.MODES`).
@@ -108,7 +108,7 @@ def check_policy_names(spec: str, extra=()) -> None:
 
     The cheap half of :func:`bandits.policies.parse_policies` (which also refuses an empty or repeated list).
     """
-    known = list(DEFAULT_POLICIES) + [n for n in extra if n not in DEFAULT_POLICIES]
+    known = list(POLICIES) + [n for n in extra if n not in POLICIES]
     for name in (s.strip() for s in spec.split(",")):
         if name and name not in known:
             raise ValueError(f"unknown policy {name!r}; choose from {', '.join(known)}")

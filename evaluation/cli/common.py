@@ -58,12 +58,15 @@ def recorded_instance(results):
 
 
 #: The ``--policies`` help of the commands that run policies.
-POLICY_HELP = (
-    "comma-separated policies: aif (active inference, gamma=30), ts (Thompson sampling), "
-    "ids (information-directed sampling), bayes-ucb (Bayes-UCB, c=0), "
-    "ucb (c=0.8), egreedy (epsilon=0.3), softmax (Boltzmann, tau=0.1), oracle (knows Theta*), "
-    "or a label of the scenario such as 'egreedy (running)' (the classic policies on the running mean of rewards)"
-)
+def policy_help() -> str:
+    """``--policies``' help: every registered policy with its description, from :data:`bandits.policies.POLICIES` (imports no JAX)."""
+    from bandits.policies import POLICIES
+
+    listed = ", ".join(f"{name} ({entry.description})" for name, entry in POLICIES.items())
+    return (
+        f"comma-separated policies: {listed}, or a label of the scenario such as 'egreedy (running)' "
+        "(the classic policies on the running mean of rewards)"
+    )
 
 
 def backend_help() -> str:

@@ -4,7 +4,7 @@ import time
 from pathlib import Path
 
 from evaluation.cli import catalog
-from evaluation.cli.common import POLICY_HELP, backend_help, named_instance, parse_options
+from evaluation.cli.common import backend_help, named_instance, parse_options, policy_help
 from evaluation.scenarios import packaged_scenario_names
 
 
@@ -24,7 +24,7 @@ def add_parser(sub) -> None:
     )
     run.add_argument("--runs", type=int, default=None, help="Monte Carlo runs (default: the scenario's, 100)")
     run.add_argument("--steps", type=int, default=None, help="decision steps (default: the scenario's, 100 stationary, 150 dynamic)")
-    run.add_argument("--policies", default=None, help=POLICY_HELP + " (default: the scenario's)")
+    run.add_argument("--policies", default=None, help=policy_help() + " (default: the scenario's)")
     run.add_argument(
         "--mode",
         default=None,

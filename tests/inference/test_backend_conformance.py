@@ -12,8 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from bandits.policies import POLICIES, decision_view
-from bandits.policies.base import has_action_probs, uses_truth
+from bandits.policies import POLICIES, decision_view, make_policy
+from bandits.policies.base import has_action_probs
 from inference.arms import arm_beliefs
 from inference.backends import BACKENDS
 from models import get_model
@@ -52,10 +52,10 @@ def test_the_update_changes_only_the_chosen_arm(built):
         np.testing.assert_array_equal(np.asarray(a)[:, 0], np.asarray(b)[:, 0], err_msg=name)
 
 
-@pytest.mark.parametrize("policy_name", [p for p in POLICIES if not uses_truth(POLICIES[p]())])
+@pytest.mark.parametrize("policy_name", [p for p in POLICIES if not POLICIES[p].uses_truth])
 def test_every_policy_reads_the_belief(built, policy_name):
     name, arms, _, after, _ = built
-    policy = POLICIES[policy_name]()
+    policy = make_policy(policy_name)
     state = jax.tree.map(lambda a: a[0], after)
     view = decision_view(
         get_model("softmax_arm"),
