@@ -55,18 +55,77 @@ def frozen(value):
 #: may both build an object on a simultaneous miss, and the first stored is kept.
 _LOCK = threading.Lock()
 
+#: Every store :func:`remember` has used, so that a miss can trim them all when memory mappings run short.
+_STORES: dict[int, OrderedDict] = {}
+
+#: The share of the process's memory-map limit past which a miss first drops the older half of every store.
+MAP_SHARE = 0.5
+
+
+def map_limit() -> int | None:
+    """The most memory mappings this process may hold (Linux's ``vm.max_map_count``), or ``None`` where it is not known."""
+    try:
+        with open("/proc/sys/vm/max_map_count") as f:
+            return int(f.read())
+    except (OSError, ValueError):
+        return None
+
+
+def maps_in_use() -> int | None:
+    """How many memory mappings this process holds now (lines of ``/proc/self/maps``), or ``None`` where it is not known."""
+    try:
+        with open("/proc/self/maps", "rb") as f:
+            return sum(1 for _ in f)
+    except OSError:
+        return None
+
+
+def trim_if_maps_run_short(share: float = MAP_SHARE) -> bool:
+    """When the process holds more than ``share`` of its memory-map limit: drop the older half of every store and JAX's caches.
+
+    Why: each compiled XLA:CPU executable keeps its machine code in memory
+    mappings (hundreds for a belief-based policy's loop), freed only when the
+    executable is, and JAX's own caches keep every executable it compiled
+    (until :func:`jax.clear_caches`) besides the ones stored here. Linux caps
+    a process at ``vm.max_map_count`` mappings (65,530 by default); past the
+    cap LLVM's allocations fail ("LLVM compilation error: Cannot allocate
+    memory", "Failed to materialize symbols") or the process aborts, which is
+    what two full test runs met. Measured in one test process after 69 tests:
+    44,399 mappings with everything kept, 12,897 with these stores emptied
+    after each test, 8,350 with JAX's caches cleared too. Clearing JAX's
+    caches costs later calls a new trace (the persistent cache still spares
+    the compilation), so it happens only here. Returns whether it trimmed.
+    """
+    limit, used = map_limit(), maps_in_use()
+    if limit is None or used is None or used <= share * limit:
+        return False
+    import gc
+
+    import jax
+
+    with _LOCK:
+        for store in _STORES.values():
+            for _ in range((len(store) + 1) // 2):
+                store.popitem(last=False)
+    jax.clear_caches()
+    gc.collect()
+    return True
+
 
 def remember(store: OrderedDict, limit: int, key, build: Callable):
     """``store[key]``, made by ``build()`` on a miss; the least recently used entries beyond ``limit`` are dropped.
 
-    A key that is ``None`` or cannot be hashed is never stored: ``build()`` every time.
+    A key that is ``None`` or cannot be hashed is never stored: ``build()`` every time. Before building, a
+    miss first trims every store while the process's memory mappings run short (:func:`trim_if_maps_run_short`).
     """
     if key is None or not hashable(key):
         return build()
     with _LOCK:
+        _STORES.setdefault(id(store), store)
         if key in store:
             store.move_to_end(key)
             return store[key]
+    trim_if_maps_run_short()
     value = build()
     with _LOCK:
         value = store.setdefault(key, value)

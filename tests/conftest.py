@@ -97,6 +97,18 @@ def _innermost_frames(dump: str, keep: int = 14) -> str:
     return "\n".join(lines) + "\n"
 
 
+def pytest_runtest_teardown(item):
+    """A worker runs hundreds of tests in one process: give memory mappings back before the kernel's cap is near.
+
+    The library trims its own stores and JAX's caches at half the cap on its next miss
+    (:func:`inference.memo.trim_if_maps_run_short`); tests that compile outside the runner (NUTS fits,
+    hand-jitted functions) are covered here, between tests, at 60 %.
+    """
+    from inference.memo import trim_if_maps_run_short
+
+    trim_if_maps_run_short(0.6)
+
+
 def pytest_unconfigure(config):
     folder = os.environ.get(_FAULT_DIR)
     if not os.environ.get("PYTEST_XDIST_WORKER") and folder:

@@ -96,3 +96,44 @@ def test_a_second_agent_of_the_same_sizes_compiles_nothing_and_decides_as_a_fres
     assert arm == fresh_arm
     np.testing.assert_allclose(np.asarray(info.efe), np.asarray(fresh_info.efe), rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(mean, fresh_mean, rtol=1e-12, atol=1e-12)
+
+
+def test_a_miss_trims_every_store_when_memory_mappings_run_short(monkeypatch):
+    """With the map limit set below what the process holds, a miss first drops the older half of every store."""
+    import inference.memo as memo
+
+    first, second = OrderedDict(), OrderedDict()
+    for i in range(4):
+        remember(first, 10, ("a", i), lambda i=i: i)
+    remember(second, 10, "b", lambda: "b")
+    used = memo.maps_in_use()
+    assert used is not None and memo.map_limit() is not None  # Linux, where the limit exists
+    monkeypatch.setattr(memo, "map_limit", lambda: 10 * used)  # plenty: nothing dropped
+    remember(first, 10, ("a", 4), lambda: 4)
+    assert len(first) == 5 and len(second) == 1
+    monkeypatch.setattr(memo, "map_limit", lambda: used // 4)  # short
+    assert remember(first, 10, ("a", 5), lambda: 5) == 5
+    assert list(first) == [("a", 3), ("a", 4), ("a", 5)] and len(second) == 0  # the older 3 of 5, and 1 of 1, dropped
+
+
+def test_the_trim_gives_compiled_programs_memory_mappings_back(monkeypatch):
+    """The premise of the trim, measured: executables held by a store and by JAX's caches free their mappings with it."""
+    import inference.memo as memo
+
+    def program(x):
+        for k in range(40):  # many small kernels
+            x = jnp.sin(x + k) * jnp.cos(x - k)
+        return x
+
+    store = OrderedDict()
+    before = memo.maps_in_use()
+    for n in range(12):
+        remember(store, 64, n, lambda n=n: jax.jit(program).lower(jnp.ones(3 + n)).compile())
+    held = memo.maps_in_use()
+    monkeypatch.setattr(memo, "map_limit", lambda: held)  # more than half of it in use
+    assert memo.trim_if_maps_run_short() and len(store) == 6
+    store.clear()
+    memo.trim_if_maps_run_short()  # nothing left of ours: JAX's caches go again
+    after = memo.maps_in_use()
+    assert held - before > 24, (before, held)
+    assert after < before + (held - before) // 2, (before, held, after)
