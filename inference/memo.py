@@ -12,6 +12,7 @@ matches an object built from the old entry. A key that cannot be hashed
 builds anew every time.
 """
 
+import functools
 import threading
 from collections import OrderedDict
 from collections.abc import Callable
@@ -62,6 +63,7 @@ _STORES: dict[int, OrderedDict] = {}
 MAP_SHARE = 0.5
 
 
+@functools.cache
 def map_limit() -> int | None:
     """The most memory mappings this process may hold (Linux's ``vm.max_map_count``), or ``None`` where it is not known."""
     try:

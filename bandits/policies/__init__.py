@@ -7,11 +7,10 @@ hit rate of the current target, from per-arm label counts) or ``"running"``
 (the running mean of rewards as collected, the paper's form).
 """
 
-import importlib
 from collections.abc import Callable
 from typing import NamedTuple
 
-from inference._lazy import lazy_exports
+from inference._lazy import lazy_exports, load, register_entry
 
 
 class PolicyEntry(NamedTuple):
@@ -63,12 +62,7 @@ def register_policy(name: str, entry: PolicyEntry, *, replace: bool = False) -> 
     ValueError
         If ``name`` is taken and ``replace`` is False, or ``entry`` is not a :class:`PolicyEntry`.
     """
-    if not isinstance(entry, PolicyEntry):
-        raise ValueError(f"a policy is registered as a PolicyEntry, got {type(entry).__name__}")
-    if name in POLICIES and not replace and POLICIES[name] != entry:
-        raise ValueError(f"a policy called {name!r} is registered already (pass replace=True)")
-    POLICIES[name] = entry
-    return entry
+    return register_entry(POLICIES, name, entry, "a policy", replace=replace)
 
 
 def policy_class(name: str) -> type:
@@ -81,11 +75,7 @@ def policy_class(name: str) -> type:
     """
     if name not in POLICIES:
         raise ValueError(f"unknown policy {name!r}; choose from {', '.join(POLICIES)}")
-    factory = POLICIES[name].factory
-    if not isinstance(factory, str):
-        return factory
-    module, _, attribute = factory.partition(":")
-    return getattr(importlib.import_module(module), attribute)
+    return load(POLICIES[name].factory)
 
 
 def classic_kinds() -> tuple[str, ...]:

@@ -92,11 +92,6 @@ def check_approximation_name(name: str | None) -> None:
         raise ValueError(f"unknown EFE approximation {name!r}; choose one of {', '.join(APPROXIMATIONS)}")
 
 
-def approximation_help(default: str | None = "laplace") -> str:
-    """The approximations for a ``--efe``-style help text, each with its description, from the registry."""
-    return "; ".join(f"{name}{' (default)' if name == default else ''}: {entry.description}" for name, entry in APPROXIMATIONS.items())
-
-
 def check_mode(mode: str | None) -> None:
     """Raise ``ValueError`` for an unknown outcome mode (``None`` accepted)."""
     if mode is not None and mode not in MODES:

@@ -1,6 +1,4 @@
-"""Helpers that several commands share: ``KEY=VALUE`` options and instances by name."""
-
-from evaluation.cli import catalog
+"""Helpers that several commands share: ``KEY=VALUE`` options, instances by name, and help texts read from the registries."""
 
 
 def parse_options(pairs, flag: str = "--backend-option") -> dict:
@@ -58,6 +56,13 @@ def recorded_instance(results):
 
 
 #: The ``--policies`` help of the commands that run policies.
+def approximation_help(default: str | None = "laplace") -> str:
+    """``--efe``'s help: every EFE approximation with its description, from :data:`inference.outcome_integrals.APPROXIMATIONS` (no JAX)."""
+    from inference.outcome_integrals import APPROXIMATIONS
+
+    return "; ".join(f"{name}{' (default)' if name == default else ''}: {entry.description}" for name, entry in APPROXIMATIONS.items())
+
+
 def policy_help() -> str:
     """``--policies``' help: every registered policy with its description, from :data:`bandits.policies.POLICIES` (imports no JAX)."""
     from bandits.policies import POLICIES
@@ -88,7 +93,7 @@ def add_replay_arguments(parser) -> None:
     parser.add_argument(
         "--efe",
         default="laplace",
-        help=f"EFE approximation of the replayed predictive and ambiguity: {catalog.approximation_help()}",
+        help=f"EFE approximation of the replayed predictive and ambiguity: {approximation_help()}",
     )
     parser.add_argument("--seed", type=int, default=0, help="PRNG seed of the replay and the sampler (default: 0)")
 
@@ -97,6 +102,7 @@ def check_replay_arguments(args) -> None:
     """The JAX-free checks of :func:`add_replay_arguments`' options."""
     import math
 
+    from evaluation.cli import catalog
     from inference.backends import check_backend
     from inference.validation import check_seed
 

@@ -3,8 +3,7 @@
 import time
 from pathlib import Path
 
-from evaluation.cli import catalog
-from evaluation.cli.common import backend_help, named_instance, parse_options, policy_help
+from evaluation.cli.common import approximation_help, backend_help, named_instance, parse_options, policy_help
 from evaluation.scenarios import packaged_scenario_names
 
 
@@ -62,7 +61,7 @@ def add_parser(sub) -> None:
     run.add_argument(
         "--efe",
         default=None,
-        help=f"EFE approximation of the aif policy (default: the scenario's, laplace): {catalog.approximation_help(None)}",
+        help=f"EFE approximation of the aif policy (default: the scenario's, laplace): {approximation_help(None)}",
     )
     run.add_argument(
         "--instance",
@@ -87,6 +86,7 @@ def add_parser(sub) -> None:
 def handle(args) -> int:
     # Every check that needs no JAX comes first, so that a wrong argument answers at once (evaluation.cli.catalog).
     from bandits.files import check_output_path
+    from evaluation.cli import catalog
     from evaluation.scenarios import get_scenario, scenario_policy_labels
     from inference.backends import check_backend
     from inference.validation import check_seed  # imports no JAX

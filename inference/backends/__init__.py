@@ -6,11 +6,11 @@ module is imported when the back-end is built, so naming and checking
 back-ends (``--help``, the CLI's early checks) imports no implementation.
 """
 
-import importlib
 import inspect
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+from inference._lazy import load
 from inference.backends.base import Backend
 
 
@@ -101,11 +101,7 @@ def is_sequential(name: str) -> bool:
 
 
 def _factory(name: str) -> Callable:
-    factory = BACKENDS[name].factory
-    if callable(factory):
-        return factory
-    module, _, function = factory.partition(":")
-    return getattr(importlib.import_module(module), function)
+    return load(BACKENDS[name].factory)
 
 
 def available_backends() -> tuple[str, ...]:

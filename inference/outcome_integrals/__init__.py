@@ -21,12 +21,11 @@ imported from their modules on first use.
 """
 
 import functools
-import importlib
 import inspect
 from collections.abc import Callable
 from typing import NamedTuple
 
-from inference._lazy import lazy_exports
+from inference._lazy import lazy_exports, load, register_entry
 
 
 class ApproximationEntry(NamedTuple):
@@ -73,22 +72,13 @@ def register_approximation(name: str, entry: ApproximationEntry, *, replace: boo
     ValueError
         If ``name`` is taken and ``replace`` is False, or ``entry`` is not an :class:`ApproximationEntry`.
     """
-    if not isinstance(entry, ApproximationEntry):
-        raise ValueError(f"an approximation is registered as an ApproximationEntry, got {type(entry).__name__}")
-    if name in APPROXIMATIONS and not replace and APPROXIMATIONS[name] != entry:
-        raise ValueError(f"an EFE approximation called {name!r} is registered already (pass replace=True)")
-    APPROXIMATIONS[name] = entry
-    return entry
+    return register_entry(APPROXIMATIONS, name, entry, "an EFE approximation", replace=replace)
 
 
 def approximation_factory(name: str) -> Callable:
     """The factory of the approximation ``name``, its module imported now."""
     _check_name(name)
-    factory = APPROXIMATIONS[name].factory
-    if callable(factory):
-        return factory
-    module, _, function = factory.partition(":")
-    return getattr(importlib.import_module(module), function)
+    return load(APPROXIMATIONS[name].factory)
 
 
 def approximation_options(name: str) -> tuple[str, ...]:
