@@ -18,6 +18,11 @@
 # that runs is taken from: $(PYTHON) if given, python3.12, python3.13, python3.14,
 # python3, then pyenv's installs under ~/.pyenv/versions.
 
+# NumPyro's Trace_ELBO adds up its sites in the order of a set of their names, and Python seeds its string
+# hashes anew in every process: the SVI back-end's programs then differ from process to process and are never
+# found in the persistent compilation cache. One seed for every command run from here.
+export PYTHONHASHSEED ?= 0
+
 VENV    := .venv
 BIN     := $(VENV)/bin
 RESULTS := results
@@ -66,10 +71,10 @@ study-data: $(BIN)/.installed
 	$(BIN)/python -m evaluation.approximation_study.docs_data $(STUDY) docs/study_data
 
 test: $(BIN)/.installed
-	$(BIN)/python -m pytest -n 2 --dist worksteal
+	$(BIN)/python -m pytest -n 2 --dist loadscope --no-loadscope-reorder
 
 test-fast: $(BIN)/.installed
-	$(BIN)/python -m pytest -n 2 --dist worksteal -m "not slow"
+	$(BIN)/python -m pytest -n 2 --dist loadscope --no-loadscope-reorder -m "not slow"
 
 docs: $(BIN)/.installed
 	cd docs && AIF_CMAB_QUICK=$(if $(FULL),0,1) MPLBACKEND=module://matplotlib_inline.backend_inline \

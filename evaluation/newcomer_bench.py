@@ -22,7 +22,7 @@ from pathlib import Path
 NEWCOMER_TARGETS = {"make run": 300.0, "analyze-efe --quick": 120.0, "make test": 360.0}
 
 #: The README's test command (``make test`` without the venv step).
-TEST_COMMAND = ("-m", "pytest", "-n", "2", "--dist", "worksteal", "-q", "-p", "no:cacheprovider")
+TEST_COMMAND = ("-m", "pytest", "-n", "2", "--dist", "loadscope", "--no-loadscope-reorder", "-q", "-p", "no:cacheprovider")
 
 
 def make_run_steps(results: str, runs: int = 100, trial_runs: int = 20) -> list[tuple[str, list[str]]]:

@@ -198,18 +198,29 @@ def build_arm_beliefs(
     dtype = dtype or jnp.result_type(float)
     if spec.flat is None:  # an online back-end: the exact Gaussian belief of every arm
         prior = prior_belief(n_features, n_out, prior_mean=prior_mean, prior_var=prior_var, n_arms=n_arms, dtype=dtype)
-        return _per_arm(base, prior, model, n_out, None)
+        return _jitted(_per_arm(base, prior, model, n_out, None))
     prior, to_belief = starting_belief(spec.flat, model, n_features, spec.hyperparameters, dtype)
     if model.pooled:
         arms = _joint(base, prior, model, n_out, int(capacity))
     else:
         stacked = jax.tree.map(lambda a: jnp.broadcast_to(a, (n_arms,) + a.shape), prior)
         arms = _per_arm(base, stacked, model, n_out, int(capacity))
-    if to_belief is None:
-        return arms
-    if model.pooled:
-        return with_latent_draws(arms, to_belief, (belief_draws, spec.flat.dim), dtype)
-    return with_latent_draws(arms, jax.vmap(to_belief), (n_arms, belief_draws, spec.flat.dim), dtype)
+    if to_belief is not None:
+        shape = (belief_draws, spec.flat.dim) if model.pooled else (n_arms, belief_draws, spec.flat.dim)
+        arms = with_latent_draws(arms, to_belief if model.pooled else jax.vmap(to_belief), shape, dtype)
+    return _jitted(arms)
+
+
+def _jitted(arms: ArmBeliefs) -> ArmBeliefs:
+    """``arms`` with ``init``, ``update`` and ``beliefs`` under ``jax.jit``.
+
+    Called outside a compiled loop (the runner's initial states, an Agent's
+    step, a replay), each is then one compiled program for its shapes, where
+    JAX would otherwise dispatch it operation by operation and compile a small
+    program for every operation and shape (an SMC back-end's ``init`` alone
+    was about 200 of them, 2-4 s in all). Inside a compiled loop they inline.
+    """
+    return arms._replace(init=jax.jit(arms.init), update=jax.jit(arms.update), beliefs=jax.jit(arms.beliefs))
 
 
 def starting_belief(flat, model, n_features: int, hyperparameters: dict, dtype):

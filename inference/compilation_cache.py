@@ -21,8 +21,11 @@ from pathlib import Path
 #: Values of ``AIF_CMAB_JAX_CACHE`` that turn the cache off.
 OFF = ("off", "0", "none", "false", "no")
 
-#: Compilations shorter than this (seconds) are not written: eager one-op programs would flood the folder.
-MIN_COMPILE_SECONDS = 0.2
+#: Compilations shorter than this (seconds) are not written. Every compilation is: code that runs outside
+#: ``jit`` (an eager ``jnp`` call, a model check, a test's reference computation) compiles one small program
+#: per operation and shape, about 18 ms each on 2 cores, where reading it back takes about 2.6 ms (measured
+#: on 1200 such programs; about 4 kB each on disk). The test suite compiled about 11,500 of them per run.
+MIN_COMPILE_SECONDS = 0.0
 
 
 def cache_folder() -> Path | None:

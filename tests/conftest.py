@@ -13,6 +13,10 @@ os.environ.setdefault("JAX_ENABLE_X64", "1")
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=1").strip()
 os.environ.setdefault("MPLBACKEND", "Agg")
+# One string-hash seed for the workers, the CLI subprocesses and the notebooks' kernels. NumPyro's Trace_ELBO
+# sums its sites in the order of a set of their names, so with Python's random seed each process traces the
+# SVI back-end's programs in another order: another XLA program, never found in the persistent cache.
+os.environ.setdefault("PYTHONHASHSEED", "0")
 # Compilations persist across test runs in the user cache folder (inference.compilation_cache);
 # the default instance is built once per test session into a private cache (not ~/.cache).
 from inference.compilation_cache import cache_folder, enable_compilation_cache  # noqa: E402
@@ -95,6 +99,39 @@ def _innermost_frames(dump: str, keep: int = 14) -> str:
             continue
         lines.append(line)
     return "\n".join(lines) + "\n"
+
+
+#: Modules run first, longest first (seconds of one worker, measured 2026-12-22 with a warm compilation cache):
+#: the docs build (its notebooks, 180 s) and the modules whose module-scoped fixtures fit models (30-80 s).
+LONG_MODULES = (
+    "tests/docs/test_site.py",
+    "tests/evaluation/test_inverse_aif.py",
+    "tests/evaluation/test_efe_analysis.py",
+    "tests/evaluation/test_approximation_study.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Order the modules for ``--dist loadscope`` (the Makefile's): each module runs whole on one worker.
+
+    Module-scoped fixtures are then computed once (split across two workers, the inverse-AIF fits cost
+    about 37 s twice), and the compiled programs a module's tests share stay in one process. The long
+    modules go first and the modules marked ``slow`` next, so the last modules handed out are short
+    and the two workers finish together. The order within a module is unchanged.
+    """
+
+    def rank(index_item):
+        index, item = index_item
+        path = item.nodeid.split("::")[0]
+        if path in LONG_MODULES:
+            return (0, LONG_MODULES.index(path), index)
+        slow = any(other.get_closest_marker("slow") for other in by_module[path])
+        return (1 if slow else 2, 0, index)
+
+    by_module = {}
+    for item in items:
+        by_module.setdefault(item.nodeid.split("::")[0], []).append(item)
+    items[:] = [item for _, item in sorted(enumerate(items), key=rank)]
 
 
 def pytest_runtest_teardown(item):
