@@ -113,6 +113,29 @@ def _start_signal_watchdog(where: str) -> None:
     threading.Thread(target=watch, name="aif-cmab-signal-watchdog", daemon=True).start()
 
 
+#: The string-hash seed of every command's process (see :func:`_run_with_fixed_hash_seed`).
+HASH_SEED = "0"
+
+
+def _run_with_fixed_hash_seed() -> None:
+    """Run this command again, in this process, with ``PYTHONHASHSEED`` fixed, unless it is set already.
+
+    NumPyro's ``Trace_ELBO`` adds up its sites in the order of a Python set
+    of their names, and Python seeds its string hashes anew in every process,
+    so the SVI back-end's programs would be traced in another order by every
+    command and never found in the persistent compilation cache
+    (docs/design.md, "Compiled once per machine"). A seed given by the caller
+    is kept. ``os.execv`` replaces the process (same PID, same open files)
+    before any work; it costs one interpreter start, about 0.1 s.
+    """
+    if os.environ.get("PYTHONHASHSEED") is not None or not hasattr(os, "execv"):
+        return
+    os.environ["PYTHONHASHSEED"] = HASH_SEED
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.execv(sys.executable, [sys.executable, "-m", "evaluation.cli", *sys.argv[1:]])
+
+
 #: Seconds after a swallowed interruption before it is raised again in the main thread.
 REDELIVERY_DELAY = 0.02
 
@@ -171,8 +194,10 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     where = f"aif-cmab {args.command}"
-    previous = signal.signal(signal.SIGTERM, raise_terminated)
     if argv is None:  # a process of its own (not a call from Python, whose signals are the caller's)
+        _run_with_fixed_hash_seed()
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
+    if argv is None:
         _start_signal_watchdog(where)
         _redeliver_swallowed_interrupts()
     try:

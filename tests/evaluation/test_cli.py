@@ -198,3 +198,39 @@ def test_analyze_efe_quick_runs_the_papers_and_the_reference_pair_unless_told(tm
     config = seen["config"]
     assert (config.backends, config.approximations) == (backends, approximations)
     assert (config.n_runs, config.state_steps, config.regret_runs, config.regret_steps) == (1, (3, 10), 2, 6)
+
+
+def test_a_command_runs_again_with_a_fixed_hash_seed_unless_one_is_given(monkeypatch):
+    """Without PYTHONHASHSEED the command re-executes itself with it (same arguments); a given seed is kept."""
+    import os
+
+    cli_main = __import__("importlib").import_module("evaluation.cli.main")  # the module (the package exports the function)
+
+    calls = []
+    monkeypatch.setattr(os, "execv", lambda exe, args: calls.append((exe, args)))
+    monkeypatch.setattr(sys, "argv", ["aif-cmab", "run", "--runs", "3"])
+    monkeypatch.delenv("PYTHONHASHSEED", raising=False)
+    cli_main._run_with_fixed_hash_seed()
+    assert calls == [(sys.executable, [sys.executable, "-m", "evaluation.cli", "run", "--runs", "3"])]
+    assert os.environ["PYTHONHASHSEED"] == cli_main.HASH_SEED
+    monkeypatch.setenv("PYTHONHASHSEED", "7")
+    cli_main._run_with_fixed_hash_seed()
+    assert len(calls) == 1 and os.environ["PYTHONHASHSEED"] == "7"
+
+
+def test_the_seed_makes_the_svi_program_the_same_in_every_process():
+    """The reason for the seed: two processes trace the vi back-end's update to the same program with it
+    (with Python's random seeds they differed: NumPyro's Trace_ELBO sums its sites in set order)."""
+    import os
+
+    script = (
+        "import hashlib, jax, jax.numpy as jnp; jax.config.update('jax_enable_x64', True)\n"
+        "from inference.arms import arm_beliefs\n"
+        "arms = arm_beliefs('vi', n_arms=2, n_features=2, n_labels=3, capacity=16, model='dirichlet_arm', num_steps=2)\n"
+        "state = arms.init(jax.random.PRNGKey(0))\n"
+        "text = arms.update.lower(jax.random.PRNGKey(1), state, 0, jnp.ones(2), 1).as_text()\n"
+        "print(hashlib.sha1(text.encode()).hexdigest())\n"
+    )
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    digests = {subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True).stdout for _ in range(2)}
+    assert len(digests) == 1
