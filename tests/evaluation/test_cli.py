@@ -218,19 +218,32 @@ def test_a_command_runs_again_with_a_fixed_hash_seed_unless_one_is_given(monkeyp
     assert len(calls) == 1 and os.environ["PYTHONHASHSEED"] == "7"
 
 
+#: Traces the vi back-end's update and prints the digest of its program (run here and in a second process).
+SVI_PROGRAM_DIGEST = """
+import hashlib, jax, jax.numpy as jnp
+jax.config.update('jax_enable_x64', True)
+from inference.arms import arm_beliefs
+arms = arm_beliefs('vi', n_arms=2, n_features=2, n_labels=3, capacity=16, model='dirichlet_arm', num_steps=2)
+state = arms.init(jax.random.PRNGKey(0))
+digest = hashlib.sha1(arms.update.lower(jax.random.PRNGKey(1), state, 0, jnp.ones(2), 1).as_text().encode()).hexdigest()
+if __name__ == '__main__':
+    print(digest, end='')
+"""
+
+
 def test_the_seed_makes_the_svi_program_the_same_in_every_process():
-    """The reason for the seed: two processes trace the vi back-end's update to the same program with it
-    (with Python's random seeds they differed: NumPyro's Trace_ELBO sums its sites in set order)."""
+    """The reason for the seed: another process with the same seed traces the vi back-end's update to the
+    same program (with Python's random seeds they differed: NumPyro's Trace_ELBO sums its sites in set order)."""
     import os
 
-    script = (
-        "import hashlib, jax, jax.numpy as jnp; jax.config.update('jax_enable_x64', True)\n"
-        "from inference.arms import arm_beliefs\n"
-        "arms = arm_beliefs('vi', n_arms=2, n_features=2, n_labels=3, capacity=16, model='dirichlet_arm', num_steps=2)\n"
-        "state = arms.init(jax.random.PRNGKey(0))\n"
-        "text = arms.update.lower(jax.random.PRNGKey(1), state, 0, jnp.ones(2), 1).as_text()\n"
-        "print(hashlib.sha1(text.encode()).hexdigest())\n"
-    )
-    env = {**os.environ, "PYTHONHASHSEED": "0"}
-    digests = {subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True).stdout for _ in range(2)}
-    assert len(digests) == 1
+    def in_a_process():
+        env = {**os.environ, "PYTHONHASHSEED": "0"}
+        return subprocess.run([sys.executable, "-c", SVI_PROGRAM_DIGEST], env=env, capture_output=True, text=True, check=True).stdout
+
+    if sys.flags.hash_randomization == 0:  # this process's seed is 0 (an xdist worker of the suite: tests/conftest.py)
+        here = {"__name__": "here"}
+        exec(SVI_PROGRAM_DIGEST, here)
+        first = here["digest"]
+    else:  # a process started with a random seed: compare two new ones
+        first = in_a_process()
+    assert in_a_process() == first
