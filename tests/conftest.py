@@ -134,6 +134,42 @@ def pytest_collection_modifyitems(config, items):
     items[:] = [item for _, item in sorted(enumerate(items), key=rank)]
 
 
+def pytest_xdist_make_scheduler(config, log):
+    """``--dist loadscope`` whose crashed test runs once more (``--reruns 1 --only-rerun "crashed while running"``).
+
+    pytest-rerunfailures asks the scheduler to put a crashed test back with ``mark_test_pending``, which
+    xdist's module scheduler does not implement, so the test was reported failed. It needs nothing done:
+    when a worker dies, ``remove_node`` has already put its unfinished tests, the crashed one included,
+    back in the queue for the next worker.
+    """
+    if config.getvalue("dist") != "loadscope":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    reruns = int(config.getoption("reruns") or 0)
+
+    class ModuleScheduling(LoadScopeScheduling):
+        crashes: dict = {}
+
+        def mark_test_pending(self, item):
+            """The crashed test is pending again already (see above)."""
+
+        def remove_node(self, node):
+            """As xdist's, but a test that crashed more often than it may rerun is not handed out again."""
+            crashed = super().remove_node(node)
+            if crashed is not None:
+                self.crashes[crashed] = self.crashes.get(crashed, 0) + 1
+                scope = self._split_scope(crashed)
+                unit = self.workqueue.get(scope)
+                if self.crashes[crashed] > reruns and unit is not None:
+                    unit[crashed] = True  # reported failed by then; the module's other tests still run
+                    if all(unit.values()):
+                        del self.workqueue[scope]
+            return crashed
+
+    return ModuleScheduling(config, log)
+
+
 def pytest_runtest_teardown(item):
     """A worker runs hundreds of tests in one process: give memory mappings back before the kernel's cap is near.
 
