@@ -128,7 +128,7 @@ def _run_with_fixed_hash_seed() -> None:
     is kept. ``os.execv`` replaces the process (same PID, same open files)
     before any work; it costs one interpreter start, about 0.1 s.
     """
-    if os.environ.get("PYTHONHASHSEED") is not None or not hasattr(os, "execv"):
+    if os.environ.get("PYTHONHASHSEED") is not None or not hasattr(os, "execv") or not sys.executable:
         return
     os.environ["PYTHONHASHSEED"] = HASH_SEED
     sys.stdout.flush()
