@@ -20,8 +20,8 @@ A policy object that is neither a registered pytree nor hashable is never
 shared. A kept executable holds its machine code in memory mappings, which
 Linux caps per process: when the process holds more than half the cap, the
 next miss drops the older half of the loops and arm beliefs kept here, and
-JAX's caches (:func:`inference.memo.trim_if_maps_run_short`). :func:`clear` forgets everything (the bench does, before it times a
-cold compilation).
+JAX's caches (:func:`inference.memo.trim_if_maps_run_short`). :func:`clear`
+forgets everything (the bench does, before it times a cold compilation).
 """
 
 import time

@@ -120,17 +120,18 @@ def pytest_collection_modifyitems(config, items):
     and the two workers finish together. The order within a module is unchanged.
     """
 
+    def module(item):
+        return item.nodeid.split("::")[0]
+
+    slow_modules = {module(item) for item in items if item.get_closest_marker("slow")}
+
     def rank(index_item):
         index, item = index_item
-        path = item.nodeid.split("::")[0]
+        path = module(item)
         if path in LONG_MODULES:
             return (0, LONG_MODULES.index(path), index)
-        slow = any(other.get_closest_marker("slow") for other in by_module[path])
-        return (1 if slow else 2, 0, index)
+        return (1 if path in slow_modules else 2, 0, index)
 
-    by_module = {}
-    for item in items:
-        by_module.setdefault(item.nodeid.split("::")[0], []).append(item)
     items[:] = [item for _, item in sorted(enumerate(items), key=rank)]
 
 
@@ -144,13 +145,14 @@ def pytest_xdist_make_scheduler(config, log):
     """
     if config.getvalue("dist") != "loadscope":
         return None
+    from collections import Counter
+
     from xdist.scheduler import LoadScopeScheduling
 
     reruns = int(config.getoption("reruns") or 0)
+    crashes = Counter()
 
     class ModuleScheduling(LoadScopeScheduling):
-        crashes: dict = {}
-
         def mark_test_pending(self, item):
             """The crashed test is pending again already (see above)."""
 
@@ -158,10 +160,10 @@ def pytest_xdist_make_scheduler(config, log):
             """As xdist's, but a test that crashed more often than it may rerun is not handed out again."""
             crashed = super().remove_node(node)
             if crashed is not None:
-                self.crashes[crashed] = self.crashes.get(crashed, 0) + 1
+                crashes[crashed] += 1
                 scope = self._split_scope(crashed)
                 unit = self.workqueue.get(scope)
-                if self.crashes[crashed] > reruns and unit is not None:
+                if crashes[crashed] > reruns and unit is not None:
                     unit[crashed] = True  # reported failed by then; the module's other tests still run
                     if all(unit.values()):
                         del self.workqueue[scope]

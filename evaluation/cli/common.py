@@ -55,7 +55,6 @@ def recorded_instance(results):
     return cached if json.loads(cached.attrs.get("provenance", "{}")) == recorded else None
 
 
-#: The ``--policies`` help of the commands that run policies.
 def approximation_help(default: str | None = "laplace") -> str:
     """``--efe``'s help: every EFE approximation with its description, from :data:`inference.outcome_integrals.APPROXIMATIONS` (no JAX)."""
     from inference.outcome_integrals import APPROXIMATIONS

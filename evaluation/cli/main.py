@@ -194,10 +194,9 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     where = f"aif-cmab {args.command}"
-    if argv is None:  # a process of its own (not a call from Python, whose signals are the caller's)
-        _run_with_fixed_hash_seed()
     previous = signal.signal(signal.SIGTERM, raise_terminated)
-    if argv is None:
+    if argv is None:  # a process of its own (not a call from Python, whose signals are the caller's)
+        _run_with_fixed_hash_seed()  # before any work; the new image starts with default signal handlers
         _start_signal_watchdog(where)
         _redeliver_swallowed_interrupts()
     try:
