@@ -18,15 +18,17 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
+from bandits import steps
 from bandits.policies import make_policy, policy_kind
-from bandits.policies.base import decision_view, has_action_probs, uses_truth
+from bandits.policies.base import has_action_probs, uses_truth
 from bandits.preferences import target_preference, validate_preference
 from inference.arms import INIT_STREAM, arm_beliefs
 from inference.backends import fallback_backend
 from inference.backends.base import info_dict
-from inference.history import DEFAULT_BUCKET, fit_histories
+from inference.history import DEFAULT_BUCKET
+from inference.memo import Same
 from inference.validation import check_context, check_count, check_index, check_outcome, check_seed
-from models import check_precision, code_outcome, get_model, with_precision
+from models import check_precision, get_model, with_precision
 
 
 def _as_array(value, dtype, name: str):
@@ -37,14 +39,33 @@ def _as_array(value, dtype, name: str):
         raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
 
 
-def _compiled_select(policy):
-    """``jax.jit`` of ``policy.select``; for a registered policy (a pytree of its hyperparameters) the class's own
-    ``select`` with the policy as an argument, so every Agent with a policy of that structure reuses one trace and
-    compilation (a bound method is a new function for each policy object)."""
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _decide_with_fixed_policy(arms, policy, key, carry, contexts, preference, target, step, horizon):
+    return steps.decide(policy.obj, arms.obj, key, carry, contexts, preference, target, step, horizon)
+
+
+@functools.partial(jax.jit, static_argnums=(0,))
+def _decide_with_traced_policy(arms, policy, key, carry, contexts, preference, target, step, horizon):
+    return steps.decide(policy, arms.obj, key, carry, contexts, preference, target, step, horizon)
+
+
+@functools.partial(jax.jit, static_argnums=(0,))
+def _observe(arms, key, carry, arm, context, outcome, target):
+    return steps.observe(arms.obj, key, carry, arm, context, outcome, target)
+
+
+def _compiled_decide(policy, arms):
+    """One agent's decision step (:func:`bandits.steps.decide`) compiled, for ``policy`` and the beliefs ``arms``.
+
+    The beliefs are a compile-time constant known by identity (the runner and every Agent with the same arguments
+    share one :func:`inference.arms.arm_beliefs`). A registered policy (a pytree of its hyperparameters) is an
+    argument, so every Agent with a policy of that structure reuses one trace and compilation; any other policy
+    object is a constant of its own.
+    """
     leaves = jax.tree.leaves(policy)
-    if len(leaves) == 1 and leaves[0] is policy:  # not a pytree: its own select, compiled for this object
-        return jax.jit(policy.select)
-    return functools.partial(jax.jit(type(policy).select), policy)
+    if len(leaves) == 1 and leaves[0] is policy:  # not a pytree
+        return functools.partial(_decide_with_fixed_policy, Same(arms), Same(policy))
+    return functools.partial(_decide_with_traced_policy, Same(arms), policy)
 
 
 class Agent:
@@ -174,7 +195,7 @@ class Agent:
 
         check_memory(2 * self._arms.state_bytes(), f"an Agent with capacity={self.capacity} ({backend})", hint="give a smaller capacity")
         self.counts = np.zeros(n_arms, dtype=np.int64)
-        self.state = self._fit_histories(self._arms.init(self._key(INIT_STREAM)), 0)
+        self.state = self._sized(self._arms.init(self._key(INIT_STREAM)), 0)
         self.last_update_info: dict = {}
         self.reward_sums = np.zeros(n_arms)
         self.label_counts = np.zeros((self.n_arms, self.n_outcomes), dtype=np.int64)
@@ -183,22 +204,28 @@ class Agent:
         self.unlogged_observations = 0  # observations with no decide() before them (not in the log)
         self._pending = None
         self.set_preference(0 if preference is None else preference)
-        self._select = _compiled_select(self.policy)
-        self._update = jax.jit(self._arms.update)
+        self._decide = _compiled_decide(self.policy, self._arms)
+        self._observe = functools.partial(_observe, Same(self._arms))
         self._beliefs = jax.jit(self._arms.beliefs)
 
     def _key(self, stream: int) -> jax.Array:
         """Key ``stream`` of the agent's seed: update ``n`` uses stream ``n``, the initial state :data:`inference.arms.INIT_STREAM`."""
         return jax.random.fold_in(jax.random.PRNGKey(self.seed), stream)
 
-    def _fit_histories(self, state, arm: int):
+    def _sized(self, state, arm: int):
         """``state`` with a batch back-end's buffers at the bucket that holds every arm's rows plus one at ``arm``."""
-        if self._arms.capacity is None:
-            return state
         counts = self.counts.copy()
         counts[arm] += 1
-        needed = int(counts.sum() if self._arms.pooled else counts.max())
-        return fit_histories(state, needed, smallest=self.bucket, largest=self.capacity)
+        return self._arms.sized(state, self._arms.rows_held(counts), self.bucket)
+
+    def _carry(self, state=None) -> steps.AgentCarry:
+        """The agent's state and statistics as one agent's carry (:mod:`bandits.steps`), in its precision."""
+        return steps.AgentCarry(
+            self.state if state is None else state,
+            jnp.asarray(self.counts, jnp.int32),
+            jnp.asarray(self.reward_sums, self._dtype),
+            jnp.asarray(self.label_counts, jnp.int32),
+        )
 
     @property
     def n_outcomes(self) -> int:
@@ -250,19 +277,15 @@ class Agent:
         """Choose an arm given the contexts ``(K, C)`` that the sites show now."""
         contexts = _as_array(contexts, self._dtype, "contexts")
         check_context(contexts, self.n_features, name="contexts", batch_shape=(self.n_arms,))
-        view = decision_view(
-            self.model,
-            contexts=contexts,
-            belief=self.belief,
-            preference=self.preference,
-            target=jnp.asarray(self.target),
-            counts=jnp.asarray(self.counts),
-            reward_sums=jnp.asarray(self.reward_sums, contexts.dtype),
-            label_counts=jnp.asarray(self.label_counts),
-            step=jnp.asarray(int(self.counts.sum())),
-            horizon=jnp.asarray(self.horizon),
+        arm, info = self._decide(
+            key,
+            self._carry(),
+            contexts,
+            jnp.asarray(self.preference, contexts.dtype),
+            jnp.asarray(self.target),
+            jnp.asarray(int(self.counts.sum())),
+            jnp.asarray(self.horizon),
         )
-        arm, info = self._select(key, view)
         probs = np.asarray(info.action_probs, dtype=float)
         efe = np.asarray(info.efe, dtype=float)
         computed = np.isfinite(probs).any() or has_action_probs(self.policy)
@@ -305,10 +328,9 @@ class Agent:
             )
         if key is None:  # a fresh key per update, from the agent's own seed and the updates made so far
             key = self._key(int(self.counts.sum()))
-        state = self._fit_histories(self.state, arm)  # room for this observation
-        coded = code_outcome(self.model, jnp.asarray(outcome), self.target)
-        state, info = self._update(key, state, jnp.asarray(arm), context, coded)
-        jax.block_until_ready(state)
+        carry = self._carry(self._sized(self.state, arm))  # room for this observation
+        carry, info = self._observe(key, carry, jnp.asarray(arm), context, jnp.asarray(outcome), jnp.asarray(self.target))
+        state = jax.block_until_ready(carry.state)
         if not all(np.all(np.isfinite(np.asarray(leaf))) for leaf in jax.tree.leaves(state) if jnp.issubdtype(leaf.dtype, jnp.floating)):
             raise ValueError(
                 f"observing outcome {outcome} at arm {arm} would make its belief non-finite (the context's largest magnitude is "
@@ -322,9 +344,9 @@ class Agent:
             self.decisions.append({**pending, "observed": outcome})
         else:
             self.unlogged_observations += 1
-        self.counts[arm] += 1
-        self.reward_sums[arm] += float(outcome == self.target)
-        self.label_counts[arm, outcome] += 1
+        self.counts = np.array(carry.counts, dtype=np.int64)
+        self.reward_sums = np.array(carry.reward_sums, dtype=float)
+        self.label_counts = np.array(carry.label_counts, dtype=np.int64)
 
     def decision_log(self, *, arm_names=None):
         """The agent's decisions so far as a decision log (one run; :mod:`bandits.decision_log`).

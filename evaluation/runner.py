@@ -32,16 +32,18 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
+from bandits import steps
 from bandits.environment import EnvironmentArrays, StepDraw, check_mode, draw_experiment
 from bandits.instance import BanditInstance
-from bandits.policies.base import PolicyInfo, decision_view
+from bandits.policies.base import PolicyInfo
+from bandits.steps import AgentCarry
 from evaluation.compiled_programs import compiled_loop, policy_key
 from inference.arms import INIT_STREAM, ArmBeliefs, arm_beliefs, check_prior
 from inference.backends import batch_backends, check_backend, keeps_history
 from inference.backends.base import info_dict
-from inference.history import DEFAULT_BUCKET, fit_histories, history_length
+from inference.history import DEFAULT_BUCKET, history_length
 from inference.validation import check_count, check_memory, check_seed
-from models import code_outcome, get_model, with_precision
+from models import get_model, with_precision
 
 #: Options of a batch back-end's history that the runner reads (the back-end never sees them):
 #: ``capacity``, the most rows one arm (a pooled model: all arms) may hold, ``n_steps`` by default;
@@ -50,13 +52,8 @@ from models import code_outcome, get_model, with_precision
 HISTORY_OPTIONS = {"capacity": None, "bucket": DEFAULT_BUCKET}
 
 
-class RunCarry(NamedTuple):
-    """What one run carries from step to step."""
-
-    state: object
-    counts: jax.Array  # (K,)
-    reward_sums: jax.Array  # (K,)
-    label_counts: jax.Array  # (K, F), outcomes seen at each arm, in the instance's labels
+#: What one run carries from step to step (one agent's carry, :mod:`bandits.steps`).
+RunCarry = AgentCarry
 
 
 class StepRecord(NamedTuple):
@@ -164,44 +161,25 @@ def make_step(policy, arms: ArmBeliefs, horizon):
 
     For a binary model the policy sees the preference over (miss, hit) and
     target 1, and the model observes whether the label was the target
-    (:func:`bandits.policies.base.decision_view`). ``horizon`` is T, an
+    (:func:`bandits.policies.base.decision_view`); the decision and the update are one agent's steps
+    (:mod:`bandits.steps`). ``horizon`` is T, an
     integer or a traced scalar (the runner passes it as an argument, so one
     compiled loop serves every horizon).
     """
-    model = arms.model
 
     def step(carry: RunCarry, inputs):
         key, draw, preference, target, t = inputs
         key_select, key_update = jax.random.split(key)
-        view = decision_view(
-            model,
-            contexts=draw.contexts,
-            belief=arms.beliefs(carry.state),
-            preference=preference,
-            target=target,
-            counts=carry.counts,
-            reward_sums=carry.reward_sums,
-            label_counts=carry.label_counts,
-            step=t,
-            horizon=jnp.asarray(horizon, jnp.int32),
-            true_psi=draw.psi,
+        arm, info = steps.decide(
+            policy, arms, key_select, carry, draw.contexts, preference, target, t, jnp.asarray(horizon, jnp.int32), draw.psi
         )
-        arm, info = policy.select(key_select, view)
         outcome = draw.outcomes[arm]
-        reward = (outcome == target).astype(carry.reward_sums.dtype)
-        state = carry.state
-        dtype = carry.reward_sums.dtype
-        update_args = (key_update, state, arm, draw.contexts[arm], code_outcome(model, outcome, target))
-        if policy.uses_belief:
-            state, info_update = arms.update(*update_args)
-            diagnostics = {k: jnp.asarray(v, dtype) for k, v in info_dict(info_update).items()}
-        else:  # no update: the back-end's info fields, NaN
-            _, shapes = jax.eval_shape(arms.update, *update_args)
-            diagnostics = {k: jnp.full(v.shape, jnp.nan, dtype) for k, v in info_dict(shapes).items()}
-        carry = RunCarry(
-            state, carry.counts.at[arm].add(1), carry.reward_sums.at[arm].add(reward), carry.label_counts.at[arm, outcome].add(1)
+        carry, info_update = steps.observe(
+            arms, key_update, carry, arm, draw.contexts[arm], outcome, target, update_belief=policy.uses_belief
         )
-        return carry, StepRecord(arm, outcome, reward, info, diagnostics)
+        dtype = carry.reward_sums.dtype
+        diagnostics = {k: jnp.asarray(v, dtype) for k, v in info_dict(info_update).items()}
+        return carry, StepRecord(arm, outcome, (outcome == target).astype(dtype), info, diagnostics)
 
     return step
 
@@ -282,12 +260,7 @@ def simulate_policy(
         return jax.vmap(one_run)(carry, run_keys, chunk_draws)
 
     program = policy_key(policy, treedef, traced)
-    carry = RunCarry(
-        jax.vmap(arms.init)(initial_state_keys(key, n_runs)),
-        jnp.zeros((n_runs, n_arms), jnp.int32),
-        jnp.zeros((n_runs, n_arms), dtype),
-        jnp.zeros((n_runs, n_arms, n_labels), jnp.int32),
-    )
+    carry = jax.vmap(lambda k: RunCarry.start(arms.init(k), n_arms, n_labels, dtype))(initial_state_keys(key, n_runs))
     carry = jax.tree.map(jnp.array, carry)  # own buffers, so donation is safe
     run_keys = jax.random.split(key, n_runs)
     length = chunk_length(n_steps)
@@ -295,11 +268,8 @@ def simulate_policy(
     compiled, records, compile_s, t0 = {}, [], 0.0, time.perf_counter()
     for start in range(0, n_steps, length):
         sl = slice(start, start + length)
-        if bucket is not None and arms.capacity is not None:
-            counts = np.asarray(carry.counts)
-            held = int(counts.sum(axis=-1).max() if arms.pooled else counts.max())
-            state = fit_histories(carry.state, min(held + length, arms.capacity), smallest=bucket, largest=arms.capacity)
-            carry = carry._replace(state=state)
+        if bucket is not None:  # room for the chunk's observations
+            carry = carry._replace(state=arms.sized(carry.state, arms.rows_held(np.asarray(carry.counts)) + length, bucket))
         args = (
             hyper,
             run_keys,

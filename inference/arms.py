@@ -28,10 +28,12 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from inference.backends import Backend, backend_spec, build_backend
 from inference.belief import GaussianBelief, LatentBelief, SampleBelief, is_draws, prior_belief
+from inference.history import fit_histories
 from inference.memo import Same, frozen, remember
 from models import get_model
 
@@ -80,6 +82,18 @@ class ArmBeliefs(NamedTuple):
         if self.capacity is None:
             return False
         return int(sum(counts) if self.pooled else counts[arm]) >= self.capacity
+
+    def rows_held(self, counts) -> int:
+        """The most history rows any buffer holds, from the counts per arm ``(..., K)`` (all arms' sum when pooled)."""
+        counts = np.asarray(counts)
+        return int(counts.sum(axis=-1).max() if self.pooled else counts.max())
+
+    def sized(self, state, rows: int, bucket: int):
+        """``state`` with its history buffers at the smallest bucket (``bucket * 2^j``, at most the capacity) that holds
+        ``rows`` rows (:func:`inference.history.fit_histories`); the online back-end's state unchanged."""
+        if self.capacity is None:
+            return state
+        return fit_histories(state, min(rows, self.capacity), smallest=bucket, largest=self.capacity)
 
     def state_bytes(self, n_runs: int | None = None) -> int:
         """Bytes of the state of every arm at full capacity (of ``n_runs`` such states), from its shapes: nothing is allocated."""

@@ -32,12 +32,13 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
-from bandits.policies.base import decision_view, has_action_probs, uses_truth
-from evaluation.runner import ExperimentConfig, RunCarry, initial_state_keys
-from inference.history import fit_histories
+from bandits import steps
+from bandits.policies.base import has_action_probs, uses_truth
+from bandits.steps import AgentCarry
+from evaluation.runner import ExperimentConfig, initial_state_keys
 from inference.outcome_integrals import get_integrals, sample_count
 from inference.predictive import outcome_moments
-from models import code_outcome, get_model, with_precision
+from models import with_precision
 
 
 class Replay(NamedTuple):
@@ -120,7 +121,6 @@ def replay_log(
     for name, policy in policies.items():
         if uses_truth(policy) and "psi" not in log:
             raise ValueError(f"policy {name!r} needs the true parameters (psi), which this log does not hold (only a simulated log does)")
-    model = get_model(config.model)
     dtype = jnp.zeros(()).dtype  # the precision's float
     arms = config.make_arm_beliefs(n_arms, n_features, n_labels, dtype)
     integrals = get_integrals(method, **sample_count(method, n_samples))
@@ -133,40 +133,24 @@ def replay_log(
         chosen = jax.vmap(lambda k: policy.select(k, view)[0])(jax.random.split(key, n_policy_draws))
         return jnp.mean(jax.nn.one_hot(chosen, n_arms, dtype=dtype), axis=0)
 
-    def step(carry: RunCarry, inputs):
+    def step(carry: AgentCarry, inputs):
         key, contexts, arm, observed, preference, target, psi, t = inputs
         key_moments, key_policy, key_update = jax.random.split(key, 3)
         beliefs = arms.beliefs(carry.state)
-        view = decision_view(
-            model,
-            contexts=contexts,
-            belief=beliefs,
-            preference=preference,
-            target=target,
-            counts=carry.counts,
-            reward_sums=carry.reward_sums,
-            label_counts=carry.label_counts,
-            step=t,
-            horizon=horizon,
-            true_psi=psi,
-        )
+        view = steps.view(arms, carry, contexts, preference, target, t, horizon, psi)
         keys = jax.random.split(key_moments, n_arms)
         moments = jax.vmap(lambda k, b, x: outcome_moments(integrals, k, b, x))(keys, beliefs, contexts)
         policy_keys = jax.random.split(key_policy, max(1, len(policies)))
         probs = {name: probs_of(p, closed[name], k, view) for (name, p), k in zip(policies.items(), policy_keys)}
         predicted = moments.q[:, view.target]
-        state, _ = arms.update(key_update, carry.state, arm, contexts[arm], code_outcome(model, observed, target))
-        reward = (observed == target).astype(dtype)
-        carry = RunCarry(
-            state, carry.counts.at[arm].add(1), carry.reward_sums.at[arm].add(reward), carry.label_counts.at[arm, observed].add(1)
-        )
+        carry, _ = steps.observe(arms, key_update, carry, arm, contexts[arm], observed, target)
         return carry, (moments.q, moments.ambiguity, probs, predicted)
 
     def one_run(init_key, run_key, contexts, choice, observed, preference, target, psi):
         state = arms.init(init_key)
         if arms.capacity is not None:  # one buffer for the whole log
-            state = fit_histories(state, arms.capacity, smallest=arms.capacity, largest=arms.capacity)
-        carry = RunCarry(state, jnp.zeros(n_arms, jnp.int32), jnp.zeros(n_arms, dtype), jnp.zeros((n_arms, n_labels), jnp.int32))
+            state = arms.sized(state, arms.capacity, arms.capacity)
+        carry = AgentCarry.start(state, n_arms, n_labels, dtype)
         t = jnp.arange(n_steps)
         step_keys = jax.vmap(lambda s: jax.random.fold_in(run_key, s))(t)
         _, out = jax.lax.scan(step, carry, (step_keys, contexts, choice, observed, preference, target, psi, t))

@@ -155,3 +155,43 @@ folder({str(tmp_path / "other")!r}, mine="/tmp/mine")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env).stdout.split()
     assert out == [str(tmp_path / "jax"), "None", "None", "/tmp/mine"]
     assert (tmp_path / "jax").is_dir() and not (tmp_path / "other").exists()
+
+
+@pytest.mark.parametrize("policy", ["aif", "ts", "ucb"])
+def test_the_agent_and_the_runner_take_the_same_steps(site, policy):
+    """Driven by the runner's draws and keys, the Agent makes the runner's choices and ends with its beliefs.
+
+    Both run :mod:`bandits.steps`; the runner computes them compiled in a scan over steps and a vmap over runs,
+    the Agent one call at a time, so this checks the shared steps and each side's bookkeeping around them.
+    """
+    import jax.numpy as jnp
+
+    from bandits.environment import EnvironmentArrays, draw_experiment
+    from evaluation import ExperimentConfig
+    from evaluation.runner import simulate_policy
+    from evaluation.scenarios import get_scenario
+
+    n_steps = 12
+    prefs, targets = get_scenario("dynamic").schedule(site, n_steps)  # the target changes within the run
+    targets = np.asarray(targets)
+    prefs[:, :] = np.where(np.arange(site.n_outcomes) == targets[:, None], 0.8, 0.2 / (site.n_outcomes - 1))
+    config = ExperimentConfig(n_runs=1, n_steps=n_steps)
+    arms = config.make_arm_beliefs(site.n_arms, site.n_features, site.n_outcomes)
+    draws = draw_experiment(jax.random.PRNGKey(5), EnvironmentArrays.from_instance(site), jnp.asarray(targets), 1, "label")
+    key = jax.random.PRNGKey(9)
+    result = simulate_policy(make_policy(policy), arms, draws, jnp.asarray(prefs), jnp.asarray(targets), key)
+
+    agent = Agent(site.n_arms, site.n_features, site.label_names, policy=policy, horizon=n_steps, compilation_cache=False)
+    run_key = jax.random.split(key, 1)[0]
+    for t in range(n_steps):
+        agent.set_preference(prefs[t])
+        key_select, key_update = jax.random.split(jax.random.fold_in(run_key, t))
+        arm = agent.decide(key_select, np.asarray(draws.contexts[0, t]))
+        assert arm == int(result.choice[0, t]), t
+        agent.observe(arm, np.asarray(draws.contexts[0, t, arm]), int(draws.outcomes[0, t, arm]), key=key_update)
+    np.testing.assert_array_equal(agent.counts, np.bincount(result.choice[0], minlength=site.n_arms))
+    np.testing.assert_array_equal(agent.reward_sums, np.bincount(result.choice[0], weights=result.reward[0], minlength=site.n_arms))
+    expected = prior_belief(2, site.n_outcomes)
+    for t in np.flatnonzero(result.choice[0] == 0):
+        expected = laplace_update(expected, draws.contexts[0, t, 0], int(draws.outcomes[0, t, 0]))
+    np.testing.assert_allclose(agent.belief.mean[0], expected.mean, atol=1e-10)
