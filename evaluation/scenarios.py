@@ -171,41 +171,10 @@ def load_scenario(path) -> Scenario:
     """
     path = Path(path)
     raw = read_toml(path, "scenario file")
-    unknown = set(raw) - _TOP_KEYS
-    if unknown:
-        raise ValueError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(_TOP_KEYS))}")
-    for table, keys in _TABLE_KEYS.items():
-        if not isinstance(raw.get(table, {}), dict):
-            raise ValueError(f"{path}: {table} must be a table ([{table}])")
-        bad = set(raw.get(table, {})) - keys
-        if bad:
-            raise ValueError(
-                f"{path}: unknown key(s) {', '.join(f'{table}.{k}' for k in sorted(bad))}; "
-                f"known: {', '.join(f'{table}.{k}' for k in sorted(keys))}"
-            )
-    for table in ("policies", "model_options", "backend_options"):
-        if not isinstance(raw.get(table, {}), dict):
-            raise ValueError(f"{path}: {table} must be a table ([{table}])")
-    for name, params in raw.get("policies", {}).items():
-        if not isinstance(params, dict):
-            raise ValueError(f"{path}: policies.{name} must be a table ([policies.{name}])")
-    if "n_steps" not in raw:
-        raise ValueError(f"{path}: missing key n_steps")
+    _check_layout(raw, path)
     pref = raw.get("preference", {})
     prior = raw.get("prior", {})
-    targets, vectors = pref.get("targets"), pref.get("vectors")
-    if vectors is not None:
-        if targets is not None or "p_target" in pref:
-            raise ValueError(f"{path}: give preference.vectors or preference.targets (with p_target), not both")
-        if (
-            not isinstance(vectors, list)
-            or not vectors
-            or not all(isinstance(v, list) and v and all(_is_number(x) for x in v) for v in vectors)
-        ):
-            raise ValueError(f"{path}: preference.vectors must be a non-empty list of lists of numbers")
-        targets = ()
-    elif not targets or not isinstance(targets, list) or not all(isinstance(t, str) for t in targets):
-        raise ValueError(f"{path}: preference.targets must be a non-empty list of label names")
+    targets, vectors = _preference_lists(pref, path)
     policies = _policy_table(raw)
     n_steps = _integer(raw, "n_steps", path)
     scenario = Scenario(
@@ -227,6 +196,55 @@ def load_scenario(path) -> Scenario:
         backend_options=dict(raw.get("backend_options", {})),
         preference_vectors=tuple(tuple(float(x) for x in v) for v in vectors or ()),
     )
+    _check_values(scenario, path)
+    return scenario
+
+
+def _check_layout(raw: dict, path) -> None:
+    """Refuse unknown keys, a table given as a value and a missing ``n_steps``, naming the file."""
+    unknown = set(raw) - _TOP_KEYS
+    if unknown:
+        raise ValueError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(_TOP_KEYS))}")
+    for table, keys in _TABLE_KEYS.items():
+        if not isinstance(raw.get(table, {}), dict):
+            raise ValueError(f"{path}: {table} must be a table ([{table}])")
+        bad = set(raw.get(table, {})) - keys
+        if bad:
+            raise ValueError(
+                f"{path}: unknown key(s) {', '.join(f'{table}.{k}' for k in sorted(bad))}; "
+                f"known: {', '.join(f'{table}.{k}' for k in sorted(keys))}"
+            )
+    for table in ("policies", "model_options", "backend_options"):
+        if not isinstance(raw.get(table, {}), dict):
+            raise ValueError(f"{path}: {table} must be a table ([{table}])")
+    for name, params in raw.get("policies", {}).items():
+        if not isinstance(params, dict):
+            raise ValueError(f"{path}: policies.{name} must be a table ([policies.{name}])")
+    if "n_steps" not in raw:
+        raise ValueError(f"{path}: missing key n_steps")
+
+
+def _preference_lists(pref: dict, path) -> tuple:
+    """``(targets, vectors)`` of the ``[preference]`` table: label names, or full vectors (then no targets)."""
+    targets, vectors = pref.get("targets"), pref.get("vectors")
+    if vectors is not None:
+        if targets is not None or "p_target" in pref:
+            raise ValueError(f"{path}: give preference.vectors or preference.targets (with p_target), not both")
+        if (
+            not isinstance(vectors, list)
+            or not vectors
+            or not all(isinstance(v, list) and v and all(_is_number(x) for x in v) for v in vectors)
+        ):
+            raise ValueError(f"{path}: preference.vectors must be a non-empty list of lists of numbers")
+        targets = ()
+    elif not targets or not isinstance(targets, list) or not all(isinstance(t, str) for t in targets):
+        raise ValueError(f"{path}: preference.targets must be a non-empty list of label names")
+    return targets, vectors
+
+
+def _check_values(scenario, path) -> None:
+    """Refuse values out of range, a preference vector that is not a distribution, an unknown back-end or model,
+    and policies or hyperparameters that do not exist, naming the file."""
     if scenario.n_steps < 1 or scenario.n_runs < 1 or scenario.period < 1:
         raise ValueError(f"{path}: n_steps, n_runs and preference.period must be positive")
     if not 0.0 < scenario.p_target < 1.0:
@@ -235,6 +253,10 @@ def load_scenario(path) -> Scenario:
         raise ValueError(f"{path}: prior.var must be positive, got {scenario.prior_var}")
     if not scenario.policies:
         raise ValueError(f"{path}: no policy given")
+    from bandits.outcome_modes import MODES
+
+    if scenario.mode not in MODES:
+        raise ValueError(f"{path}: unknown outcome mode {scenario.mode!r}; choose one of {', '.join(MODES)}")
     from bandits.preferences import validate_preference
 
     for i, vector in enumerate(scenario.preference_vectors):
@@ -257,7 +279,6 @@ def load_scenario(path) -> Scenario:
             raise ValueError(f"{path}: policy {name}: {err}") from None
         except ValueError as err:
             raise ValueError(f"{path}: {err}") from None
-    return scenario
 
 
 def _is_number(value) -> bool:

@@ -15,21 +15,11 @@ from evaluation.efe_analysis.regret import with_regret
 from evaluation.efe_analysis.trajectories import Inputs
 
 
-def analysis_dataset(
-    inputs: Inputs, reference: Reference, out: dict, metrics: dict, regret, instance, config: AnalysisConfig, timings: dict
-):
-    """The analysis Dataset (analysis format, :data:`bandits.netcdf.FORMAT_VERSIONS`) from the stages' outputs.
-
-    ``regret`` is :func:`regret_stage`'s dict, or None for the grid alone (the regret variables NaN, run 0 and no steps).
-    """
-    from evaluation.results import package_versions
-
-    states, model, n_out = inputs.states, inputs.spec.model, inputs.spec.n_outcomes
-    run, ref = reference.run, reference.run.draws
-    n_states = states.contexts.shape[0]
-    outcome_names = ["miss", "hit"] if model.binary else list(instance.label_names)
-    dims4 = ("state", "arm", "backend", "approximation")
-    keep = np.unique(np.linspace(0, ref.shape[3] - 1, min(config.keep_draws, ref.shape[3])).round().astype(int))
+def _kept_reference_draws(run, model, instance, n_out: int, keep_draws: int):
+    """``(keep, variables)``: the indices of the reference NUTS draws kept (``keep_draws`` per chain, evenly
+    thinned) and their posterior and sample-stats variables, ``theta`` for the softmax layout, else ``latent``."""
+    ref = run.draws
+    keep = np.unique(np.linspace(0, ref.shape[3] - 1, min(keep_draws, ref.shape[3])).round().astype(int))
     kept = {}
     if keep.size:
         draws = np.moveaxis(ref[:, :, :, keep], (2, 3), (0, 1))  # (chain, draw, state, arm, D)
@@ -46,6 +36,23 @@ def analysis_dataset(
         kept["ref_tree_depth"] = (stat_dims, np.moveaxis(depth, (2, 3), (0, 1)))
         step = np.broadcast_to(run.step_size[:, :, :, None], run.accept_prob[:, :, :, keep].shape)
         kept["ref_step_size"] = (stat_dims, np.moveaxis(step, (2, 3), (0, 1)))
+    return keep, kept
+
+
+def analysis_dataset(
+    inputs: Inputs, reference: Reference, out: dict, metrics: dict, regret, instance, config: AnalysisConfig, timings: dict
+):
+    """The analysis Dataset (analysis format, :data:`bandits.netcdf.FORMAT_VERSIONS`) from the stages' outputs.
+
+    ``regret`` is :func:`regret_stage`'s dict, or None for the grid alone (the regret variables NaN, run 0 and no steps).
+    """
+
+    states, model, n_out = inputs.states, inputs.spec.model, inputs.spec.n_outcomes
+    run, ref = reference.run, reference.run.draws
+    n_states = states.contexts.shape[0]
+    outcome_names = ["miss", "hit"] if model.binary else list(instance.label_names)
+    dims4 = ("state", "arm", "backend", "approximation")
+    keep, kept = _kept_reference_draws(run, model, instance, n_out, config.keep_draws)
     ds = xr.Dataset(
         {
             "G": (dims4, out["G"]),
@@ -100,6 +107,13 @@ def analysis_dataset(
         pairs = (len(config.backends), len(config.approximations))
         regret = {"final_regret": np.full(pairs + (1,), np.nan), "regret_seconds": np.full(pairs, np.nan)}
     ds = with_regret(ds, regret, config)
+    return _described(ds, inputs, instance, config, timings)
+
+
+def _described(ds: xr.Dataset, inputs: Inputs, instance, config: AnalysisConfig, timings: dict) -> xr.Dataset:
+    """``ds`` with the variables' long names and the file's attributes (format, config, timings, versions, provenance)."""
+    from evaluation.results import package_versions
+
     ds["history_observed"].attrs["long_name"] = "labels seen at the arm before the state (rows with history_mask 1)"
     ds["relative_error"].attrs["long_name"] = "(G - G_ref) / |G_ref|, G_ref: MC over long NUTS draws"
     ds["action_kl"].attrs["long_name"] = "KL(softmax(-gamma G_ref) || softmax(-gamma G)) over arms"

@@ -56,6 +56,47 @@ def _check_numbers(df, column: str, where: str) -> None:
     df[column] = values
 
 
+def _read_table(path):
+    """``(path, table, feature columns)`` of the CSV at ``path``, refusing an unreadable file, no rows, a missing column."""
+    from bandits.files import check_input_path
+
+    path = check_input_path(path, what="CSV log")
+    try:
+        df = pd.read_csv(path, skipinitialspace=True)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path} is not a readable CSV ({str(err).splitlines()[0]})") from None
+    where = f"{path}"
+    if df.empty:
+        raise ValueError(f"{where}: the CSV has a header but no rows")
+    missing = [c for c in REQUIRED if c not in df.columns]
+    if missing:
+        raise ValueError(f"{where}: missing column(s) {', '.join(missing)}; a CSV log needs {', '.join(REQUIRED)} and x0, x1, ...")
+    features = [c for c in df.columns if str(c).startswith("x")]
+    if not features:
+        raise ValueError(f"{where}: no context column (names starting with x: x0, x1, ...)")
+    return path, df, features
+
+
+def _check_grid(df, n_sites: int, where: str):
+    """``(runs, n_steps)``, with the steps made integers, once every (run, step, site) is found exactly once."""
+    step = pd.to_numeric(df["step"], errors="coerce")
+    not_integer = (step.isna() | (step != step.round())).to_numpy()
+    if not_integer.any():
+        row = int(np.flatnonzero(not_integer)[0])
+        raise ValueError(f"{where}, line {row + 2}: step {str(df['step'].iloc[row])!r} is not an integer")
+    df["step"] = step.astype(np.int64)
+    runs, steps = sorted(df["run"].unique()), sorted(int(s) for s in df["step"].unique())
+    n_runs, n_steps = len(runs), len(steps)
+    if steps != list(range(n_steps)):
+        raise ValueError(f"{where}: steps must run 0, 1, ..., {n_steps - 1} in every run, found {steps[:5]}...")
+    cell = df.groupby(["run", "step", "site_index"]).size()
+    if len(cell) != n_runs * n_steps * n_sites or cell.max() > 1:
+        raise ValueError(
+            f"{where}: every (run, step, site) must appear exactly once; found {len(df)} rows for {n_runs} x {n_steps} x {n_sites}"
+        )
+    return runs, n_steps
+
+
 def log_from_csv(path, *, labels, target=None, p_target: float = 0.8, behaviour: str = "csv", horizon: int | None = None):
     """Read the CSV at ``path`` (module docstring) into a checked decision log.
 
@@ -82,22 +123,8 @@ def log_from_csv(path, *, labels, target=None, p_target: float = 0.8, behaviour:
         missing at the chosen site or given at another, a target that differs
         between the rows of one step, an unknown label or site, no target.
     """
-    from bandits.files import check_input_path
-
-    path = check_input_path(path, what="CSV log")
-    try:
-        df = pd.read_csv(path, skipinitialspace=True)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path} is not a readable CSV ({str(err).splitlines()[0]})") from None
+    path, df, features = _read_table(path)
     where = f"{path}"
-    if df.empty:
-        raise ValueError(f"{where}: the CSV has a header but no rows")
-    missing = [c for c in REQUIRED if c not in df.columns]
-    if missing:
-        raise ValueError(f"{where}: missing column(s) {', '.join(missing)}; a CSV log needs {', '.join(REQUIRED)} and x0, x1, ...")
-    features = [c for c in df.columns if str(c).startswith("x")]
-    if not features:
-        raise ValueError(f"{where}: no context column (names starting with x: x0, x1, ...)")
     labels = [str(x) for x in labels]
     if "run" not in df.columns:
         df["run"] = 0
@@ -110,21 +137,8 @@ def log_from_csv(path, *, labels, target=None, p_target: float = 0.8, behaviour:
         df["site_index"], n_sites = raw.map({n: i for i, n in enumerate(site_names)}), len(site_names)
     for column in features:
         _check_numbers(df, column, where)
-    step = pd.to_numeric(df["step"], errors="coerce")
-    not_integer = (step.isna() | (step != step.round())).to_numpy()
-    if not_integer.any():
-        row = int(np.flatnonzero(not_integer)[0])
-        raise ValueError(f"{where}, line {row + 2}: step {str(df['step'].iloc[row])!r} is not an integer")
-    df["step"] = step.astype(np.int64)
-    runs, steps = sorted(df["run"].unique()), sorted(int(s) for s in df["step"].unique())
-    n_runs, n_steps = len(runs), len(steps)
-    if steps != list(range(n_steps)):
-        raise ValueError(f"{where}: steps must run 0, 1, ..., {n_steps - 1} in every run, found {steps[:5]}...")
-    cell = df.groupby(["run", "step", "site_index"]).size()
-    if len(cell) != n_runs * n_steps * n_sites or cell.max() > 1:
-        raise ValueError(
-            f"{where}: every (run, step, site) must appear exactly once; found {len(df)} rows for {n_runs} x {n_steps} x {n_sites}"
-        )
+    runs, n_steps = _check_grid(df, n_sites, where)
+    n_runs = len(runs)
     df = df.sort_values(["run", "step", "site_index"])
     df["run_index"] = df["run"].map({r: i for i, r in enumerate(runs)})
     shape = (n_runs, n_steps, n_sites)

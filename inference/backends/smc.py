@@ -109,6 +109,87 @@ def systematic_resample(key: Array, log_weights: Array, n: int) -> Array:
     return jnp.clip(jnp.searchsorted(cumulative / cumulative[-1], points), 0, log_weights.shape[0] - 1)
 
 
+def _check_options(num_particles, num_moves, num_leapfrog, ess_threshold, target_accept_prob, initial_step_size, step_jitter):
+    """Refuse counts below 1 and fractions outside their ranges (:func:`smc`'s Raises), before any tracing."""
+    if min(num_particles, num_moves, num_leapfrog) < 1:
+        raise ValueError(
+            f"smc: num_particles, num_moves and num_leapfrog must be positive, got {num_particles}, {num_moves}, {num_leapfrog}"
+        )
+    if not 0.0 < ess_threshold <= 1.0 or not 0.0 < target_accept_prob < 1.0 or not initial_step_size > 0.0 or not 0.0 <= step_jitter < 1.0:
+        raise ValueError(
+            "smc: need 0 < ess_threshold <= 1, 0 < target_accept_prob < 1, initial_step_size > 0 and 0 <= step_jitter < 1, "
+            f"got {ess_threshold}, {target_accept_prob}, {initial_step_size}, {step_jitter}"
+        )
+
+
+def _observation_term(model, flat, coords, value_and_grad, n_features):
+    """``(particles, context, outcome, arm) -> (-log p(o | x, u), its gradient)`` per particle.
+
+    From the model's ``logits`` (the contract's fact, checked against the program when the model is
+    registered) for one arm's model; for a pooled model, from the program on a one-row history.
+    """
+
+    def observation_term(particles, context, outcome, arm):
+        if model.pooled:
+            row = empty_history(1, n_features, particles.dtype, pooled=True)
+            with_row, grad_with = value_and_grad(particles, append(row, context, outcome, arm))
+            without, grad_without = value_and_grad(particles, row)
+            return with_row - without, grad_with - grad_without
+
+        def negative_log_likelihood(u):
+            params = model.arm_params(flat.constrain(coords.to_flat(u)))
+            return -jax.nn.log_softmax(model.logits(params, context))[outcome]
+
+        return jax.vmap(jax.value_and_grad(negative_log_likelihood))(particles)
+
+    return observation_term
+
+
+def _mover(coords, log_concave: bool, chosen_metric: str, num_particles: int, num_moves: int, num_leapfrog: int):
+    """``move(key, particles, potential, gradient, log_w, step_size, history)``: the HMC moves of :func:`smc`'s update."""
+    kernel = hmc_kernel()
+
+    def metric_factors(particles, log_w, mean, history):
+        """``(whiten, unwhiten)``, inverse matrices: the moves run in ``z = (u - mean) @ whiten``, ``u = mean + z @ unwhiten``.
+
+        ``"hessian"``: ``L L^T`` the Hessian of ``U`` at the mean, ``whiten = L``, ``unwhiten = L^{-1}``;
+        ``"particles"``: ``S S^T`` the particles' weighted covariance, ``whiten = S^{-T}``, ``unwhiten = S^T``.
+        """
+        eye = jnp.eye(coords.dim, dtype=mean.dtype)
+        if chosen_metric == "hessian":
+            chol = modified_cholesky(coords.hessian(history)(mean), log_concave)
+            return chol, solve_triangular(chol, eye, lower=True)
+        centred = particles - mean
+        cov = (jnp.exp(log_w)[:, None] * centred).T @ centred
+        scale = jnp.linalg.cholesky(cov + 1e-8 * jnp.mean(jnp.diag(cov)) * eye)
+        return solve_triangular(scale, eye, lower=True).T, scale.T
+
+    def move(key, particles, potential, gradient, log_w, step_size, history: History):
+        """``num_moves`` HMC transitions of every particle on ``history`` in whitened coordinates.
+
+        Returns the moved particles with their potentials and gradients, and the mean acceptance.
+        """
+        mean = jnp.exp(log_w) @ particles
+        whiten, unwhiten = metric_factors(particles, log_w, mean, history)
+        logdensity = lambda z: -coords.potential(mean + z @ unwhiten, history)  # noqa: E731
+        ones = jnp.ones(coords.dim, mean.dtype)
+
+        def transitions(k, state):
+            def step(s, kk):
+                s, info = kernel(kk, s, logdensity, step_size, ones, num_leapfrog)
+                return s, info.acceptance_rate
+
+            state, accept = jax.lax.scan(step, state, jax.random.split(k, num_moves))
+            return state, jnp.mean(accept)
+
+        # u = mean + z @ unwhiten, so dU/dz = unwhiten dU/du: row-wise g_z = g_u @ unwhiten^T, and back g_u = g_z @ whiten^T.
+        start = HMCState((particles - mean) @ whiten, -potential, -gradient @ unwhiten.T)
+        moved, accept = jax.vmap(transitions)(jax.random.split(key, num_particles), start)
+        return mean + moved.position @ unwhiten, -moved.logdensity, -moved.logdensity_grad @ whiten.T, jnp.mean(accept)
+
+    return move
+
+
 def smc(
     spec,
     *,
@@ -156,41 +237,15 @@ def smc(
         ``contrast=True`` is asked of a model without the softmax layout and the paper's prior.
     """
     flat, capacity, n_features = history_sizes(spec, "smc")
-    if min(num_particles, num_moves, num_leapfrog) < 1:
-        raise ValueError(
-            f"smc: num_particles, num_moves and num_leapfrog must be positive, got {num_particles}, {num_moves}, {num_leapfrog}"
-        )
-    if not 0.0 < ess_threshold <= 1.0 or not 0.0 < target_accept_prob < 1.0 or not initial_step_size > 0.0 or not 0.0 <= step_jitter < 1.0:
-        raise ValueError(
-            "smc: need 0 < ess_threshold <= 1, 0 < target_accept_prob < 1, initial_step_size > 0 and 0 <= step_jitter < 1, "
-            f"got {ess_threshold}, {target_accept_prob}, {initial_step_size}, {step_jitter}"
-        )
+    _check_options(num_particles, num_moves, num_leapfrog, ess_threshold, target_accept_prob, initial_step_size, step_jitter)
     coords = coordinates(spec, contrast, "smc")
     chosen_metric = metric or ("hessian" if spec.model.gaussian_prior else "particles")
     if chosen_metric not in METRICS:
         raise ValueError(f"smc: unknown metric {metric!r}; choose one of {', '.join(METRICS)}")
 
     value_and_grad = jax.vmap(jax.value_and_grad(coords.potential), in_axes=(0, None))
-    kernel = hmc_kernel()
-    model = spec.model
-
-    def observation_term(particles, context, outcome, arm):
-        """``-log p(o | x, u)`` per particle and its gradient.
-
-        From the model's ``logits`` (the contract's fact, checked against the program when the model is
-        registered) for one arm's model; for a pooled model, from the program on a one-row history.
-        """
-        if model.pooled:
-            row = empty_history(1, n_features, particles.dtype, pooled=True)
-            with_row, grad_with = value_and_grad(particles, append(row, context, outcome, arm))
-            without, grad_without = value_and_grad(particles, row)
-            return with_row - without, grad_with - grad_without
-
-        def negative_log_likelihood(u):
-            params = model.arm_params(flat.constrain(coords.to_flat(u)))
-            return -jax.nn.log_softmax(model.logits(params, context))[outcome]
-
-        return jax.vmap(jax.value_and_grad(negative_log_likelihood))(particles)
+    observation_term = _observation_term(spec.model, flat, coords, value_and_grad, n_features)
+    move = _mover(coords, flat.log_concave, chosen_metric, num_particles, num_moves, num_leapfrog)
 
     def flat_draws(key, particles, log_w, exact):
         return coords.to_flat(particles[systematic_resample(key, log_w, num_particles)], exact)
@@ -209,44 +264,6 @@ def smc(
         exact = coords.draw_exact(k_exact, num_particles, dtype)
         draws = flat_draws(k_resample, particles, log_w, exact)
         return SmcState(history, particles, potential, gradient, log_w, exact, draws, jnp.asarray(initial_step_size, dtype))
-
-    def metric_factors(particles, log_w, mean, history):
-        """``(whiten, unwhiten)``, inverse matrices: the moves run in ``z = (u - mean) @ whiten``, ``u = mean + z @ unwhiten``.
-
-        ``"hessian"``: ``L L^T`` the Hessian of ``U`` at the mean, ``whiten = L``, ``unwhiten = L^{-1}``;
-        ``"particles"``: ``S S^T`` the particles' weighted covariance, ``whiten = S^{-T}``, ``unwhiten = S^T``.
-        """
-        eye = jnp.eye(coords.dim, dtype=mean.dtype)
-        if chosen_metric == "hessian":
-            chol = modified_cholesky(coords.hessian(history)(mean), flat.log_concave)
-            return chol, solve_triangular(chol, eye, lower=True)
-        centred = particles - mean
-        cov = (jnp.exp(log_w)[:, None] * centred).T @ centred
-        scale = jnp.linalg.cholesky(cov + 1e-8 * jnp.mean(jnp.diag(cov)) * eye)
-        return solve_triangular(scale, eye, lower=True).T, scale.T
-
-    def move(key, particles, potential, gradient, log_w, step_size, history: History):
-        """``num_moves`` HMC transitions of every particle on ``history`` in whitened coordinates.
-
-        Returns the moved particles with their potentials and gradients, and the mean acceptance.
-        """
-        mean = jnp.exp(log_w) @ particles
-        whiten, unwhiten = metric_factors(particles, log_w, mean, history)
-        logdensity = lambda z: -coords.potential(mean + z @ unwhiten, history)  # noqa: E731
-        ones = jnp.ones(coords.dim, mean.dtype)
-
-        def transitions(k, state):
-            def step(s, kk):
-                s, info = kernel(kk, s, logdensity, step_size, ones, num_leapfrog)
-                return s, info.acceptance_rate
-
-            state, accept = jax.lax.scan(step, state, jax.random.split(k, num_moves))
-            return state, jnp.mean(accept)
-
-        # u = mean + z @ unwhiten, so dU/dz = unwhiten dU/du: row-wise g_z = g_u @ unwhiten^T, and back g_u = g_z @ whiten^T.
-        start = HMCState((particles - mean) @ whiten, -potential, -gradient @ unwhiten.T)
-        moved, accept = jax.vmap(transitions)(jax.random.split(key, num_particles), start)
-        return mean + moved.position @ unwhiten, -moved.logdensity, -moved.logdensity_grad @ whiten.T, jnp.mean(accept)
 
     def update(key, state: SmcState, context: Array, outcome: Array, arm: Array | None = None) -> tuple[SmcState, SmcInfo]:
         dtype = state.particles.dtype
