@@ -1,15 +1,15 @@
 """Environments, instances, preferences, expected free energy, policies and the Agent."""
 
-from inference._lazy import lazy_exports
+from models._lazy import lazy_exports
 
-#: Public name -> the module that defines it (imported on first use: :mod:`inference._lazy`).
+#: Public name -> the module that defines it (imported on first use: :mod:`models._lazy`).
 _EXPORTS = {
     "Agent": "bandits.agent",
     "EFE": "bandits.efe",
     "METHODS": "bandits.efe",
     "expected_free_energy": "bandits.efe",
     "EnvironmentArrays": "bandits.environment",
-    "MODES": "bandits.environment",
+    "MODES": "bandits.outcome_modes",
     "StepDraw": "bandits.environment",
     "draw_experiment": "bandits.environment",
     "draw_step": "bandits.environment",

@@ -18,9 +18,10 @@ import jax.numpy as jnp
 from jax import Array
 
 from bandits.instance import BanditInstance
+from bandits.outcome_modes import MODES, check_mode
 from models.layout import logits
 
-MODES = ("label", "model")
+__all__ = ["MODES", "EnvironmentArrays", "StepDraw", "check_mode", "draw_experiment", "draw_step"]
 
 
 class EnvironmentArrays(NamedTuple):
@@ -50,12 +51,6 @@ class StepDraw(NamedTuple):
     contexts: Array  # (K, C)
     outcomes: Array  # (K,) int, the outcome each arm would give
     psi: Array  # (K,) p(f_p | Theta*_k, x_k)
-
-
-def check_mode(mode: str) -> None:
-    """Raise ``ValueError`` for an unknown outcome mode."""
-    if mode not in MODES:
-        raise ValueError(f"unknown outcome mode {mode!r}; choose one of {', '.join(MODES)}")
 
 
 def draw_step(key: Array, env: EnvironmentArrays, target: Array, mode: str = "label") -> StepDraw:

@@ -1,8 +1,8 @@
 """Monte Carlo runner, regret metrics, results in xarray/netCDF, plots and the CLI."""
 
-from inference._lazy import lazy_exports
+from models._lazy import lazy_exports
 
-#: Public name -> the module that defines it (imported on first use: :mod:`inference._lazy`).
+#: Public name -> the module that defines it (imported on first use: :mod:`models._lazy`).
 _EXPORTS = {
     "run_scenario": "evaluation.experiment",
     "resolve_experiment": "evaluation.experiment",

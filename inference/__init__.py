@@ -9,9 +9,9 @@ pooled model). The EFE approximations of the
 outcome integrals are in :mod:`inference.outcome_integrals`.
 """
 
-from inference._lazy import lazy_exports
+from models._lazy import lazy_exports
 
-#: Public name -> the module that defines it (imported on first use: :mod:`inference._lazy`).
+#: Public name -> the module that defines it (imported on first use: :mod:`models._lazy`).
 _EXPORTS = {
     "ArmBeliefs": "inference.arms",
     "arm_beliefs": "inference.arms",

@@ -1,45 +1,46 @@
-"""Arm models as NumPyro programs, the contract they follow, and their registry."""
+"""Arm models as NumPyro programs, the contract they follow, and their registry.
 
-from models.contract import ArmModel, ModelContractError, check_model, code_label_counts, code_outcome, code_preference
-from models.dirichlet_arm import DIRICHLET_ARM, dirichlet_arm
-from models.hierarchical_softmax import HIERARCHICAL_SOFTMAX, hierarchical_softmax
-from models.layout import augment, flat_logits, flatten_theta, logits, n_params, sizes_from_dim, unflatten_theta
-from models.logistic_arm import LOGISTIC_ARM, logistic_arm
-from models.precision import PRECISIONS, check_precision, computing_in, with_precision
-from models.registry import MODELS, available_models, get_model, register_model
-from models.softmax_arm import SOFTMAX_ARM, softmax_arm
+``import models`` loads no JAX or NumPyro: every public name is imported from its
+module on first use (:mod:`models._lazy`), and the registry (:data:`MODELS`) is
+data, so naming and listing models costs nothing. Each NumPyro program lives in
+the module of its name (``from models.softmax_arm import softmax_arm``, or
+``SOFTMAX_ARM.program``): ``models.softmax_arm`` is that module.
+"""
 
-for _model in (SOFTMAX_ARM, LOGISTIC_ARM, DIRICHLET_ARM, HIERARCHICAL_SOFTMAX):
-    register_model(_model, check=False)  # checked on first use (models.registry)
+from models._lazy import lazy_exports
 
-__all__ = [
-    "ArmModel",
-    "DIRICHLET_ARM",
-    "HIERARCHICAL_SOFTMAX",
-    "LOGISTIC_ARM",
-    "MODELS",
-    "ModelContractError",
-    "PRECISIONS",
-    "SOFTMAX_ARM",
-    "augment",
-    "available_models",
-    "check_model",
-    "check_precision",
-    "computing_in",
-    "code_outcome",
-    "code_label_counts",
-    "code_preference",
-    "dirichlet_arm",
-    "flat_logits",
-    "flatten_theta",
-    "get_model",
-    "hierarchical_softmax",
-    "logistic_arm",
-    "logits",
-    "n_params",
-    "register_model",
-    "sizes_from_dim",
-    "softmax_arm",
-    "unflatten_theta",
-    "with_precision",
-]
+#: Public name -> the module that defines it (imported on first use: :mod:`models._lazy`).
+_EXPORTS = {
+    "ArmModel": "models.contract",
+    "ModelContractError": "models.contract",
+    "check_model": "models.contract",
+    "code_label_counts": "models.contract",
+    "code_outcome": "models.contract",
+    "code_preference": "models.contract",
+    "DIRICHLET_ARM": "models.dirichlet_arm",
+    "HIERARCHICAL_SOFTMAX": "models.hierarchical_softmax",
+    "augment": "models.layout",
+    "flat_logits": "models.layout",
+    "flatten_theta": "models.layout",
+    "logits": "models.layout",
+    "n_params": "models.layout",
+    "sizes_from_dim": "models.layout",
+    "unflatten_theta": "models.layout",
+    "LOGISTIC_ARM": "models.logistic_arm",
+    "PRECISIONS": "models.precision",
+    "check_precision": "models.precision",
+    "computing_in": "models.precision",
+    "with_precision": "models.precision",
+    "MODELS": "models.registry",
+    "ModelEntry": "models.registry",
+    "available_models": "models.registry",
+    "check_model_name": "models.registry",
+    "get_model": "models.registry",
+    "register_model": "models.registry",
+    "register_model_entry": "models.registry",
+    "unregister_model": "models.registry",
+    "SOFTMAX_ARM": "models.softmax_arm",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)

@@ -32,7 +32,7 @@ import numpy as np
 
 from bandits import ActiveInference, Agent, expected_free_energy, synthetic_instance, target_preference
 from inference import get_backend, laplace_update, logit_gaussian, prior_belief
-from models import softmax_arm
+from models.softmax_arm import softmax_arm
 from inference.compilation_cache import enable_compilation_cache
 
 enable_compilation_cache()  # compiled functions are kept in ~/.cache/aif-cmab/jax and reused by later runs

@@ -10,7 +10,7 @@ hit rate of the current target, from per-arm label counts) or ``"running"``
 from collections.abc import Callable
 from typing import NamedTuple
 
-from inference._lazy import lazy_exports, load, register_entry
+from models._lazy import lazy_exports, load, register_entry
 
 
 class PolicyEntry(NamedTuple):
@@ -131,7 +131,7 @@ def parse_policies(spec: str, extra=()) -> list[str]:
     return names
 
 
-#: Public name -> the module that defines it (imported on first use: :mod:`inference._lazy`).
+#: Public name -> the module that defines it (imported on first use: :mod:`models._lazy`).
 _EXPORTS = {
     "ActiveInference": "bandits.policies.active_inference",
     "BayesUCB": "bandits.policies.bayes_ucb",

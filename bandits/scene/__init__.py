@@ -6,48 +6,41 @@ non-overlapping sites -> Theta*_k by softmax regression -> instance file
 (:mod:`~bandits.scene.build`). Scenes come from the synthetic Cuprite-like
 generator (:mod:`~bandits.scene.synthetic`) or from real ENVI cubes
 (:mod:`~bandits.scene.envi`).
+
+``import bandits.scene`` loads nothing heavy: each name is imported from its module on first use
+(:mod:`models._lazy`).
 """
 
-from bandits.scene.bands import Endmembers, load_endmembers
-from bandits.scene.build import (
-    build_instance,
-    instance_from_dataset,
-    open_instance,
-    open_instance_dataset,
-    write_instance,
-)
-from bandits.scene.default import default_instance
-from bandits.scene.envi import open_envi_cube, read_label_map, scene_from_envi
-from bandits.scene.format import make_scene, open_scene, valid_pixels, write_scene
-from bandits.scene.labels import cluster_labels, read_cluster_map
-from bandits.scene.pca import PCAModel, fit_pca
-from bandits.scene.sites import Site, check_sites, choose_sites, parse_sites
-from bandits.scene.synthetic import synthetic_scene, write_synthetic_scene
+from models._lazy import lazy_exports
 
-__all__ = [
-    "Endmembers",
-    "PCAModel",
-    "Site",
-    "build_instance",
-    "check_sites",
-    "choose_sites",
-    "cluster_labels",
-    "default_instance",
-    "fit_pca",
-    "instance_from_dataset",
-    "load_endmembers",
-    "make_scene",
-    "open_envi_cube",
-    "open_instance",
-    "open_instance_dataset",
-    "open_scene",
-    "parse_sites",
-    "read_cluster_map",
-    "read_label_map",
-    "scene_from_envi",
-    "synthetic_scene",
-    "valid_pixels",
-    "write_instance",
-    "write_scene",
-    "write_synthetic_scene",
-]
+#: Public name -> the module that defines it.
+_EXPORTS = {
+    "Endmembers": "bandits.scene.bands",
+    "load_endmembers": "bandits.scene.bands",
+    "build_instance": "bandits.scene.build",
+    "instance_from_dataset": "bandits.scene.build",
+    "open_instance": "bandits.scene.build",
+    "open_instance_dataset": "bandits.scene.build",
+    "write_instance": "bandits.scene.build",
+    "default_instance": "bandits.scene.default",
+    "open_envi_cube": "bandits.scene.envi",
+    "read_label_map": "bandits.scene.envi",
+    "scene_from_envi": "bandits.scene.envi",
+    "make_scene": "bandits.scene.format",
+    "open_scene": "bandits.scene.format",
+    "valid_pixels": "bandits.scene.format",
+    "write_scene": "bandits.scene.format",
+    "cluster_labels": "bandits.scene.labels",
+    "read_cluster_map": "bandits.scene.labels",
+    "PCAModel": "bandits.scene.pca",
+    "fit_pca": "bandits.scene.pca",
+    "Site": "bandits.scene.sites",
+    "check_sites": "bandits.scene.sites",
+    "choose_sites": "bandits.scene.sites",
+    "parse_sites": "bandits.scene.sites",
+    "synthetic_scene": "bandits.scene.synthetic",
+    "write_synthetic_scene": "bandits.scene.synthetic",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+__all__ = sorted(_EXPORTS)

@@ -69,6 +69,12 @@ def default_instance(progress: bool = False) -> BanditInstance:
 INSTANCE_NAMES = ("cuprite", "gaussian")
 
 
+def check_instance_spec(spec) -> None:
+    """Raise ``ValueError`` when ``spec`` is neither an instance name nor an existing file (cheap: nothing is built)."""
+    if str(spec) not in INSTANCE_NAMES and not Path(spec).exists():
+        raise ValueError(f"no such instance file: {Path(spec)} (or give one of {', '.join(INSTANCE_NAMES)})")
+
+
 def instance_path(spec, progress: bool = False) -> Path:
     """``"cuprite"`` -> the cached default instance (built if missing); anything else is a file path.
 
@@ -79,10 +85,8 @@ def instance_path(spec, progress: bool = False) -> Path:
     """
     if str(spec) == "cuprite":
         return ensure_default_instance(progress)
-    path = Path(spec)
-    if not path.exists():
-        raise ValueError(f"no such instance file: {path} (or give one of {', '.join(INSTANCE_NAMES)})")
-    return path
+    check_instance_spec(spec)
+    return Path(spec)
 
 
 def resolve_instance(spec, progress: bool = False) -> BanditInstance:

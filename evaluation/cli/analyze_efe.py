@@ -3,7 +3,7 @@
 import json
 import time
 
-from evaluation.cli.common import backend_help, named_instance, parse_options
+from evaluation.cli.common import backend_help, model_help, model_option_help, named_instance, parse_options
 from inference.outcome_integrals import APPROXIMATIONS as ALL_APPROXIMATIONS
 
 #: ``--quick``'s approximations: the paper's (laplace) and the reference's rule (mc); with the back-ends laplace
@@ -39,9 +39,9 @@ def add_parser(sub) -> None:
     efe.add_argument(
         "--model",
         default="softmax_arm",
-        help="arm model with one parameter per arm: softmax_arm (default), logistic_arm, dirichlet_arm, or a registered one",
+        help=model_help("softmax_arm") + " (one with a parameter per arm)",
     )
-    efe.add_argument("--model-option", action="append", default=[], metavar="KEY=VALUE", help="a hyperparameter of the model, repeatable")
+    efe.add_argument("--model-option", action="append", default=[], metavar="KEY=VALUE", help=model_option_help())
     efe.add_argument(
         "--approximations",
         default=None,
@@ -67,6 +67,12 @@ def add_parser(sub) -> None:
         "evaluated at its best one (the approximation study's item 4; default: no grid; costs one regret run per "
         "pair and gamma, plus one per pair)",
     )
+    _add_preset_and_checkpoint_arguments(efe)
+    efe.set_defaults(func=handle)
+
+
+def _add_preset_and_checkpoint_arguments(efe) -> None:
+    """``--quick``, ``--full`` (one or the other), ``--checkpoint``, ``--no-checkpoint`` and ``--quiet``."""
     preset = efe.add_mutually_exclusive_group()
     preset.add_argument(
         "--quick",
@@ -74,8 +80,8 @@ def add_parser(sub) -> None:
         help="a smoke test of every stage at small sizes: the paper's pair and the reference pair only (back-ends "
         f"laplace (the model's own fast one) and nuts, approximations {','.join(QUICK_APPROXIMATIONS)}, unless --backends or "
         "--approximations "
-        "say otherwise), 1 trajectory, states at steps 3 and 10, 2 x 6 regret steps; about 4 minutes cold on 2 cores, "
-        "one compilation per pair dominating",
+        "say otherwise), 1 trajectory, states at steps 3 and 10, 2 x 6 regret steps; about 70 s with a cold compilation "
+        "cache on 2 cores (aif-cmab bench --newcomer), the compilations dominating",
     )
     preset.add_argument(
         "--full",
@@ -92,26 +98,23 @@ def add_parser(sub) -> None:
     )
     efe.add_argument("--no-checkpoint", action="store_true", help="neither read nor write checkpoints")
     efe.add_argument("--quiet", action="store_true", help="no progress bar")
-    efe.set_defaults(func=handle)
 
 
-def handle(args) -> int:
-    from pathlib import Path
+def _names(text):
+    return tuple(s.strip() for s in text.split(",") if s.strip())
 
-    from bandits.files import check_output_path, write_text
+
+def _check_arguments(args, approximations: str) -> None:
+    """The checks that need no JAX, first: a wrong name or size answers at once (:mod:`evaluation.cli.catalog`)."""
+    from bandits.files import check_output_path
     from evaluation.cli import catalog
     from inference.backends import check_backend
     from inference.validation import check_seed  # imports no JAX
 
-    def names(text):
-        return tuple(s.strip() for s in text.split(",") if s.strip())
-
-    # The checks that need no JAX first: a wrong name answers at once (evaluation.cli.catalog).
     catalog.check_model_name(args.model)
-    for name in names(args.backends or ""):
+    for name in _names(args.backends or ""):
         check_backend(name)
-    approximations = args.approximations or ",".join(QUICK_APPROXIMATIONS if args.quick else ALL_APPROXIMATIONS)
-    for name in names(approximations):
+    for name in _names(approximations):
         catalog.check_approximation_name(name)
     if args.seed is not None:
         check_seed(args.seed, "--seed")
@@ -126,6 +129,10 @@ def handle(args) -> int:
     ):
         if value is not None and value < minimum:
             raise ValueError(f"{flag} must be at least {minimum}, got {value}")
+
+
+def _sizes(args) -> dict:
+    """The analysis' sizes: the preset (default, ``--full`` or ``--quick``), then the sizes given on the command line."""
     sizes = dict(n_runs=2, state_steps="5,20,50", regret_runs=10, regret_steps=40, keep_draws=args.keep_draws)
     if args.full:
         sizes.update(n_runs=10, state_steps="5,20,50,100,149", regret_runs=100, regret_steps=150)
@@ -146,12 +153,12 @@ def handle(args) -> int:
     given = dict(n_runs=args.runs, state_steps=args.state_steps, regret_runs=args.regret_runs, regret_steps=args.regret_steps)
     sizes.update({k: v for k, v in given.items() if v is not None})  # a size given on the command line wins over a preset
     try:
-        sizes["state_steps"] = tuple(int(s) for s in names(sizes["state_steps"]))
+        sizes["state_steps"] = tuple(int(s) for s in _names(sizes["state_steps"]))
     except ValueError:
         raise ValueError(f"--state-steps must be comma-separated integers, got {sizes['state_steps']!r}") from None
     if args.gammas is not None:
         try:
-            sizes["gamma_grid"] = tuple(float(g) for g in names(args.gammas))
+            sizes["gamma_grid"] = tuple(float(g) for g in _names(args.gammas))
         except ValueError:
             raise ValueError(f"--gammas must be comma-separated numbers, got {args.gammas!r}") from None
         if not sizes["gamma_grid"]:
@@ -161,21 +168,36 @@ def handle(args) -> int:
         check_gamma_grid(sizes["gamma_grid"])
     if not sizes["state_steps"] or min(sizes["state_steps"]) < 1:
         raise ValueError(f"--state-steps must be steps >= 1 (a state after at least one decision), got {args.state_steps!r}")
-    from evaluation.efe_analysis import AnalysisConfig, analyze_efe, summary_markdown, summary_table, write_analysis
-    from evaluation.efe_plots import plot_all
+    return sizes
+
+
+def _backends(args) -> str:
+    """The back-ends compared: those given, or ``--quick``'s two, or every one that applies to the model."""
     from inference.backends import batch_backends, default_backend, keeps_history
 
     online = default_backend(args.model)
     if args.backends:
-        backends = args.backends
-    elif args.quick:  # the model's own fast back-end (laplace for the paper's) and nuts, the reference's
-        backends = f"{online},nuts"
-    else:
-        backends = ",".join((online,) * (not keeps_history(online)) + batch_backends())
+        return args.backends
+    if args.quick:  # the model's own fast back-end (laplace for the paper's) and nuts, the reference's
+        return f"{online},nuts"
+    return ",".join((online,) * (not keeps_history(online)) + batch_backends())
+
+
+def handle(args) -> int:
+    from pathlib import Path
+
+    from bandits.files import check_output_path, write_text
+
+    approximations = args.approximations or ",".join(QUICK_APPROXIMATIONS if args.quick else ALL_APPROXIMATIONS)
+    _check_arguments(args, approximations)
+    sizes = _sizes(args)
+    from evaluation.efe_analysis import AnalysisConfig, analyze_efe, summary_markdown, summary_table, write_analysis
+    from evaluation.efe_plots import plot_all
+
     config = AnalysisConfig(
         scenario=args.scenario,
-        backends=names(backends),
-        approximations=names(approximations),
+        backends=_names(_backends(args)),
+        approximations=_names(approximations),
         seed=args.seed,
         model=args.model,
         model_options=parse_options(args.model_option, "--model-option"),

@@ -1,88 +1,22 @@
-"""The names the CLI checks before any work, without importing JAX, NumPyro or xarray.
+"""The checks the CLI makes before any work, without importing JAX, NumPyro or xarray.
 
-``aif-cmab models`` and a wrong ``--model``, ``--efe``, ``--mode``,
-``--policies`` or ``--instance`` answer from these tables in a
-fraction of a second. The registries that are data import no JAX, and the
-checks read them: the policies (:data:`bandits.policies.POLICIES`), the EFE
-approximations (:data:`inference.outcome_integrals.APPROXIMATIONS`) and the
-back-ends. The others would load JAX and NumPyro first (one to several
-seconds), so their names are repeated here (:data:`models.MODELS`,
-:data:`bandits.environment.MODES`, the instance names of
-:mod:`bandits.scene.default`), with the same error messages;
-``tests/evaluation/test_catalog.py`` checks that they agree, so a registry
-changed without its table here fails the suite.
-
-A model registered in this process (:func:`models.register_model`, for a
-programmatic ``main([...])`` call) is seen as well: once ``models.registry``
-is loaded, the registry itself is the catalogue.
+A wrong ``--model``, ``--efe``, ``--mode``, ``--policies`` or ``--instance``,
+and ``aif-cmab models``, answer in a fraction of a second: every registry is
+data that imports nothing heavy (the arm models :data:`models.MODELS`, the
+EFE approximations :data:`inference.outcome_integrals.APPROXIMATIONS`, the
+policies :data:`bandits.policies.POLICIES`, the outcome modes
+:data:`bandits.outcome_modes.MODES`, the instance names of
+:mod:`bandits.scene.default`), and each check here is the registry's own, with
+its message. Nothing is copied: a plug-in registered in this process is seen too.
 """
 
-import sys
-from typing import NamedTuple
-
+from bandits.outcome_modes import check_mode as _check_mode
 from bandits.policies import POLICIES
+from bandits.scene.default import check_instance_spec
 from inference.outcome_integrals import APPROXIMATIONS
+from models.registry import check_model_name
 
-#: The outcome modes of the environment (:data:`bandits.environment.MODES`).
-MODES = ("label", "model")
-#: The instances known by name (:data:`bandits.scene.default.INSTANCE_NAMES`).
-INSTANCE_NAMES = ("cuprite", "gaussian")
-
-
-class ModelInfo(NamedTuple):
-    """What the CLI prints about a model: its latent sites, hyperparameters with defaults and kind flags."""
-
-    description: str
-    latent: tuple
-    hyperparameters: dict
-    binary: bool = False
-    pooled: bool = False
-    softmax_layout: bool = False
-
-
-#: Name -> :class:`ModelInfo` of the models that ``import models`` registers.
-BUILTIN_MODELS = {
-    "softmax_arm": ModelInfo(
-        "the paper's softmax arm over F labels, Gaussian prior on Theta (C + 1, F)",
-        ("theta",),
-        {"prior_mean": 0.5, "prior_var": 5.0},
-        softmax_layout=True,
-    ),
-    "logistic_arm": ModelInfo(
-        "binary hit/miss of the target label, sigmoid(x~ . w) (Wakayama and Ahmed, ICRA 2023)",
-        ("w",),
-        {"prior_mean": 0.5, "prior_var": 5.0},
-        binary=True,
-    ),
-    "dirichlet_arm": ModelInfo(
-        "non-contextual categorical arm with a Dirichlet prior (closed-form posterior and EFE)",
-        ("probs",),
-        {"concentration": 1.0},
-    ),
-    "hierarchical_softmax": ModelInfo(
-        "softmax arms around a shared population mean (partial pooling across sites)",
-        ("mean", "tau", "eta"),
-        {"prior_mean": 0.5, "prior_var": 5.0, "pool_scale": 1.0},
-        pooled=True,
-        softmax_layout=True,
-    ),
-}
-
-
-def model_catalog() -> dict:
-    """Name -> model info (a :class:`ModelInfo` or a registered :class:`models.ArmModel`: the same fields)."""
-    registry = sys.modules.get("models.registry")
-    return dict(registry.MODELS) if registry is not None else dict(BUILTIN_MODELS)
-
-
-def check_model_name(name: str | None) -> None:
-    """Raise ``ValueError`` naming the models when ``name`` is not one (``None``: the default model, accepted).
-
-    The same message as :func:`models.get_model` gives for an unknown name.
-    """
-    catalog = model_catalog()
-    if name is not None and name not in catalog:
-        raise ValueError(f"unknown model {name!r}; registered: {', '.join(catalog)}")
+__all__ = ["check_approximation_name", "check_instance_spec", "check_mode", "check_model_name", "check_policy_names"]
 
 
 def check_approximation_name(name: str | None) -> None:
@@ -93,9 +27,9 @@ def check_approximation_name(name: str | None) -> None:
 
 
 def check_mode(mode: str | None) -> None:
-    """Raise ``ValueError`` for an unknown outcome mode (``None`` accepted)."""
-    if mode is not None and mode not in MODES:
-        raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
+    """Raise ``ValueError`` for an unknown outcome mode (``None``, the scenario's, accepted)."""
+    if mode is not None:
+        _check_mode(mode)
 
 
 def check_policy_names(spec: str, extra=()) -> None:
@@ -107,11 +41,3 @@ def check_policy_names(spec: str, extra=()) -> None:
     for name in (s.strip() for s in spec.split(",")):
         if name and name not in known:
             raise ValueError(f"unknown policy {name!r}; choose from {', '.join(known)}")
-
-
-def check_instance_spec(spec: str) -> None:
-    """Raise ``ValueError`` when ``spec`` is neither an instance name nor an existing file (:func:`bandits.scene.default.instance_path`)."""
-    from pathlib import Path
-
-    if str(spec) not in INSTANCE_NAMES and not Path(spec).exists():
-        raise ValueError(f"no such instance file: {Path(spec)} (or give one of {', '.join(INSTANCE_NAMES)})")

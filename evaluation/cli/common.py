@@ -80,13 +80,51 @@ def backend_help() -> str:
     return ", ".join(f"{name} ({entry.description})" for name, entry in BACKENDS.items())
 
 
+def backend_option_help() -> str:
+    """``--backend-option``'s help: each back-end's options, from :data:`inference.backends.BACKENDS` (imports no JAX)."""
+    from inference.backends import BACKENDS
+
+    listed = "; ".join(f"{name} {', '.join(entry.options)}" for name, entry in BACKENDS.items() if entry.options)
+    return f"an option of the back-end, repeatable: {listed}"
+
+
+def model_help(default: str | None = None) -> str:
+    """``--model``'s help: every registered arm model with its description, from :data:`models.MODELS` (imports no JAX).
+
+    ``default`` is marked as such (``None``: none is, the default coming from elsewhere).
+    """
+    from models.registry import MODELS
+
+    listed = "; ".join(f"{name}{' (default)' if name == default else ''}: {entry.description}" for name, entry in MODELS.items())
+    return f"arm model, a NumPyro program registered in models/ (see 'aif-cmab models'): {listed}"
+
+
+def model_option_help() -> str:
+    """``--model-option``'s help: each model's hyperparameters with their defaults, from :data:`models.MODELS`."""
+    from models.registry import MODELS
+
+    listed = "; ".join(
+        f"{name} {', '.join(f'{k}={v}' for k, v in entry.hyperparameters.items())}"
+        for name, entry in MODELS.items()
+        if entry.hyperparameters
+    )
+    return f"a hyperparameter of the model's program, repeatable ({listed})"
+
+
+def mode_help() -> str:
+    """``--mode``'s help: every outcome mode with what it yields, from :data:`bandits.outcome_modes.MODES`."""
+    from bandits.outcome_modes import MODES
+
+    return "outcome of a chosen site: " + "; ".join(f"{name}: {meaning}" for name, meaning in MODES.items())
+
+
 def add_replay_arguments(parser) -> None:
     """The options of ``fit`` and ``ope`` that say how a log's beliefs are replayed (:mod:`evaluation.logs.replay`)."""
     parser.add_argument(
         "--backend", default="laplace", help="inference back-end of the replayed beliefs: " + backend_help() + " (default: laplace)"
     )
-    parser.add_argument("--backend-option", action="append", default=[], metavar="KEY=VALUE", help="an option of the back-end, repeatable")
-    parser.add_argument("--model", default="softmax_arm", help="arm model of the beliefs (default: softmax_arm, the paper's)")
+    parser.add_argument("--backend-option", action="append", default=[], metavar="KEY=VALUE", help=backend_option_help())
+    parser.add_argument("--model", default="softmax_arm", help=model_help("softmax_arm"))
     parser.add_argument("--prior-mean", type=float, default=0.5, help="prior mean of every coefficient (default: 0.5, the paper's)")
     parser.add_argument("--prior-var", type=float, default=5.0, help="prior variance of every coefficient (default: 5, the paper's)")
     parser.add_argument(

@@ -12,9 +12,9 @@ def add_parser(sub) -> None:
 
 
 def handle(args) -> int:
-    from evaluation.cli.catalog import model_catalog  # no JAX: the listing answers at once
+    from models.registry import MODELS  # data, no JAX: the listing answers at once
 
-    for name, model in model_catalog().items():
+    for name, model in MODELS.items():
         hyper = ", ".join(f"{k}={v}" for k, v in model.hyperparameters.items()) or "none"
         kinds = [k for k, on in (("binary", model.binary), ("pooled", model.pooled), ("softmax layout", model.softmax_layout)) if on]
         print(f"{name}: {model.description}")

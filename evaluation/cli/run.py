@@ -3,7 +3,17 @@
 import time
 from pathlib import Path
 
-from evaluation.cli.common import approximation_help, backend_help, named_instance, parse_options, policy_help
+from evaluation.cli.common import (
+    approximation_help,
+    backend_help,
+    backend_option_help,
+    mode_help,
+    model_help,
+    model_option_help,
+    named_instance,
+    parse_options,
+    policy_help,
+)
 from evaluation.scenarios import packaged_scenario_names
 
 
@@ -27,8 +37,7 @@ def add_parser(sub) -> None:
     run.add_argument(
         "--mode",
         default=None,
-        help="outcome of a chosen site: label (the drawn pixel's label, the paper's) or model "
-        "(a draw from softmax(Theta*)); default: the scenario's",
+        help=mode_help() + "; default: the scenario's",
     )
     run.add_argument(
         "--backend",
@@ -40,23 +49,19 @@ def add_parser(sub) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="an option of the back-end, repeatable: nuts num_warmup, num_samples, max_tree_depth; vi guide "
-        "(multivariate, normal, lowrank), num_steps, num_particles, learning_rate, rank; laplace-batch tol, max_iter",
+        help=backend_option_help(),
     )
     run.add_argument(
         "--model",
         default=None,
-        help="arm model, a NumPyro program registered in models/ (see 'aif-cmab models'): softmax_arm (the "
-        "paper's, default), logistic_arm (hit/miss of the target), dirichlet_arm (non-contextual), "
-        "hierarchical_softmax (sites pooled); a model other than softmax_arm runs with a batch back-end",
+        help=model_help() + "; default: the scenario's; a model without an online update runs with a batch back-end",
     )
     run.add_argument(
         "--model-option",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="a hyperparameter of the model's program, repeatable: concentration (dirichlet_arm), pool_scale "
-        "(hierarchical_softmax); prior_mean and prior_var come from the scenario",
+        help=model_option_help() + "; prior_mean and prior_var come from the scenario",
     )
     run.add_argument(
         "--efe",

@@ -10,8 +10,8 @@ import inspect
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
-from inference._lazy import load
 from inference.backends.base import Backend
+from models._lazy import load
 
 
 class BackendEntry(NamedTuple):
@@ -39,6 +39,10 @@ class BackendEntry(NamedTuple):
         few warmup steps, draws, particles): what the registry-driven
         conformance suite (``tests/inference/test_backend_conformance.py``)
         builds it with, so a new entry is tested without editing a test.
+    options : tuple of str
+        The factory's keyword options, for the CLI's help (naming them
+        imports no JAX); the conformance suite holds them equal to the
+        factory's signature.
     """
 
     description: str
@@ -46,6 +50,7 @@ class BackendEntry(NamedTuple):
     history: bool
     sequential: bool = False
     smoke_options: dict = {}
+    options: tuple = ()
 
 
 #: Name -> back-end.
@@ -60,18 +65,21 @@ BACKENDS: dict[str, BackendEntry] = {
         "MAP and Hessian over the arm's whole history, from the NumPyro program",
         "inference.backends.batch_laplace:batch_laplace",
         history=True,
+        options=("tol", "max_iter"),
     ),
     "nuts": BackendEntry(
         "NumPyro NUTS over the arm's whole history, warm-started",
         "inference.backends.nuts:nuts",
         history=True,
         smoke_options={"num_warmup": 20, "num_samples": 20, "max_tree_depth": 3},
+        options=("num_warmup", "num_samples", "max_tree_depth", "initial_step_size", "contrast", "dense_metric"),
     ),
     "vi": BackendEntry(
         "NumPyro SVI with an autoguide (multivariate, normal or lowrank), warm-started",
         "inference.backends.svi:svi",
         history=True,
         smoke_options={"num_steps": 20},
+        options=("guide", "num_steps", "num_particles", "learning_rate", "rank", "contrast", "start", "scale_learning_rate"),
     ),
     "smc": BackendEntry(
         "sequential Monte Carlo: particles reweighted per observation, resampled and moved by HMC when their ESS falls",
@@ -79,6 +87,17 @@ BACKENDS: dict[str, BackendEntry] = {
         history=True,
         sequential=True,
         smoke_options={"num_particles": 32},
+        options=(
+            "num_particles",
+            "ess_threshold",
+            "num_moves",
+            "num_leapfrog",
+            "initial_step_size",
+            "target_accept_prob",
+            "step_jitter",
+            "contrast",
+            "metric",
+        ),
     ),
 }
 
@@ -102,6 +121,14 @@ def is_sequential(name: str) -> bool:
 
 def _factory(name: str) -> Callable:
     return load(BACKENDS[name].factory)
+
+
+def factory_options(name: str) -> tuple[str, ...]:
+    """The keyword options of back-end ``name``'s factory, read from its signature (what ``options`` must declare)."""
+    import inspect
+
+    check_backend(name)
+    return tuple(p.name for p in inspect.signature(_factory(name)).parameters.values() if p.kind is p.KEYWORD_ONLY)
 
 
 def available_backends() -> tuple[str, ...]:

@@ -25,7 +25,7 @@ import inspect
 from collections.abc import Callable
 from typing import NamedTuple
 
-from inference._lazy import lazy_exports, load, register_entry
+from models._lazy import lazy_exports, load, register_entry
 
 
 class ApproximationEntry(NamedTuple):
@@ -143,7 +143,7 @@ def _check_name(name: str) -> None:
         raise ValueError(f"unknown EFE approximation {name!r}; choose one of {', '.join(APPROXIMATIONS)}")
 
 
-#: Public name -> the module that defines it (imported on first use: :mod:`inference._lazy`). The factories
+#: Public name -> the module that defines it (imported on first use: :mod:`models._lazy`). The factories
 #: themselves are reached through their modules (``inference.outcome_integrals.laplace.laplace``), whose names
 #: they share, or through :func:`approximation_factory`.
 _EXPORTS = {

@@ -1,49 +1,96 @@
 """The CLI's JAX-free tables say what the registries hold, and refuse a wrong name with the registry's own message."""
 
-import pytest
+import json
+import subprocess
+import sys
 
-from bandits.environment import MODES
+import pytest
+import xarray as xr
+
+from bandits.outcome_modes import MODES
 from bandits.policies import parse_policies
 from bandits.scene.default import INSTANCE_NAMES
 from evaluation.cli import catalog, main
-from evaluation.cli.catalog import BUILTIN_MODELS, ModelInfo, check_model_name, model_catalog
+from evaluation.cli.catalog import check_model_name
 from evaluation.scenarios import get_scenario, packaged_scenario_names, scenario_policy_labels
 from inference.outcome_integrals import APPROXIMATIONS, get_integrals
-from models import MODELS, SOFTMAX_ARM, get_model, register_model
-from models.registry import _UNCHECKED
+from models import MODELS, SOFTMAX_ARM, ModelEntry, get_model, register_model, register_model_entry, unregister_model
+from models.registry import model_entry
 
 
-def test_the_catalogue_equals_the_registered_models():
-    """Every field the CLI prints is the ArmModel's own, and no built-in is missing or extra.
+@pytest.mark.parametrize("name", list(MODELS))
+def test_every_model_entry_is_its_arm_models_own(name):
+    """What the CLI prints and checks without JAX (the entry) is the ArmModel's own: name, fields and flags."""
+    model = get_model(name)
+    assert model.name == name
+    assert MODELS[name]._replace(factory=None) == model_entry(model)._replace(factory=None)
 
-    A built-in is a model whose program lives in the ``models`` package: one left out of the catalogue would be
-    refused by ``aif-cmab run --model`` before the registry loads, so the two sets must be equal (models registered
-    by tests live elsewhere and are not counted).
-    """
-    assert set(BUILTIN_MODELS) <= set(MODELS)
-    builtins = {name for name, model in MODELS.items() if model.program.__module__.split(".")[0] == "models"}
-    assert builtins == set(BUILTIN_MODELS), builtins ^ set(BUILTIN_MODELS)
-    builtin = {name: MODELS[name] for name in BUILTIN_MODELS}
-    assert tuple(BUILTIN_MODELS) == tuple(builtin)  # the listing's order is the registry's
-    for name, info in BUILTIN_MODELS.items():
-        model = MODELS[name]
-        assert info == ModelInfo(*(getattr(model, f) for f in ModelInfo._fields)), name
+
+def test_naming_listing_and_checking_models_modes_and_instances_imports_no_jax():
+    code = (
+        "import sys; from evaluation.cli import catalog; import models; from models import MODELS;"
+        "catalog.check_model_name('dirichlet_arm'); catalog.check_mode('model'); catalog.check_instance_spec('gaussian');"
+        "from evaluation.cli.common import model_help, model_option_help, mode_help, backend_option_help;"
+        "model_help(); model_option_help(); mode_help(); backend_option_help(); print(len(MODELS), 'jax' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == [str(len(MODELS)), "False"]
+
+
+@pytest.fixture
+def outside_model():
+    """The one registry line a model from outside the package needs, its module named, not imported."""
+    entry = ModelEntry(
+        "the softmax arm under a Student-t prior (a test's model from outside the package)",
+        "helpers.outside_arm:STUDENT_T_ARM",
+        ("theta",),
+        {"df": 4.0, "scale": 2.0},
+        softmax_layout=True,
+    )
+    yield register_model_entry("student_t_arm", entry)
+    unregister_model("student_t_arm")
+
+
+def test_a_model_registered_from_outside_is_listed_checked_and_runs(outside_model, capsys, tmp_path):
+    check_model_name("student_t_arm")
+    assert main(["models"]) == 0
+    assert "student_t_arm: the softmax arm under a Student-t prior" in capsys.readouterr().out
+    sub = next(a for a in catalog_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    assert "student_t_arm: the softmax arm under a Student-t prior" in " ".join(sub.choices["run"].format_help().split())
+    model = get_model("student_t_arm")  # imported and checked against the contract now
+    assert MODELS["student_t_arm"]._replace(factory=None) == model_entry(model)._replace(factory=None)
+    out = tmp_path / "t.nc"
+    argv = ["run", "--runs", "2", "--steps", "5", "--policies", "ts", "--model", "student_t_arm", "--backend", "laplace-batch"]
+    argv += ["--model-option", "df=3", "--instance", "gaussian", "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    with xr.open_dataset(out) as ds:
+        config = json.loads(ds.attrs["config"])
+        assert (config["model"], config["model_options"]) == ("student_t_arm", {"df": 3}) and ds["choice"].shape[-1] == 5
+
+
+def catalog_parser():
+    from evaluation.cli.main import build_parser
+
+    return build_parser()
 
 
 def test_a_model_registered_in_this_process_is_listed_and_accepted(capsys):
-    """Once the registry is loaded it is the catalogue: a model registered by the caller is a valid --model."""
+    """A model registered by the caller as an ArmModel is a valid --model, and is gone once unregistered."""
     mine = SOFTMAX_ARM._replace(name="my_softmax", description="a copy of the softmax arm")
     register_model(mine, check=False)
     try:
-        assert "my_softmax" in model_catalog()
         check_model_name("my_softmax")
         assert main(["models"]) == 0
         assert "my_softmax: a copy of the softmax arm" in capsys.readouterr().out
+        assert get_model("my_softmax") is mine
     finally:
-        MODELS.pop("my_softmax")
-        _UNCHECKED.discard("my_softmax")
+        unregister_model("my_softmax")
     with pytest.raises(ValueError, match="unknown model 'my_softmax'; registered: softmax_arm, logistic_arm"):
         check_model_name("my_softmax")
+    with pytest.raises(ValueError, match="registered already"):
+        register_model(SOFTMAX_ARM._replace(description="another"), check=False)
+    with pytest.raises(ValueError, match="ModelEntry"):
+        register_model_entry("plain", SOFTMAX_ARM)
 
 
 def test_the_listing_prints_each_model_with_its_hyperparameters(capsys):
@@ -52,11 +99,6 @@ def test_the_listing_prints_each_model_with_its_hyperparameters(capsys):
     assert "softmax_arm: the paper's softmax arm" in out
     assert "latent mean, tau, eta; hyperparameters prior_mean=0.5, prior_var=5.0, pool_scale=1.0; pooled, softmax layout" in out
     assert out.count("\n    latent ") == len(MODELS)
-
-
-def test_the_name_tables_are_the_registries():
-    assert catalog.MODES == tuple(MODES)
-    assert catalog.INSTANCE_NAMES == tuple(INSTANCE_NAMES)
 
 
 def _message(fn, *args, **kwargs) -> str:
@@ -92,7 +134,7 @@ def test_valid_names_pass_and_a_missing_instance_file_is_named(tmp_path):
         catalog.check_instance_spec(spec)
     missing = tmp_path / "nowhere.nc"
     assert _message(catalog.check_instance_spec, str(missing)) == f"no such instance file: {missing} (or give one of cuprite, gaussian)"
-    assert _message(catalog.check_mode, "labels") == "unknown mode 'labels'; choose one of label, model"
+    assert _message(catalog.check_mode, "labels") == "unknown outcome mode 'labels'; choose one of label, model"
 
 
 def test_the_policy_labels_read_from_the_toml_are_the_loaded_scenarios():

@@ -89,7 +89,7 @@ def test_run_then_plot(tmp_path, capsys):
     [
         (["run", "--policies", "aif,greedy"], "unknown policy 'greedy'"),
         (["run", "--scenario", "chaotic"], "unknown scenario 'chaotic'"),
-        (["run", "--mode", "truth"], "unknown mode 'truth'"),
+        (["run", "--mode", "truth"], "unknown outcome mode 'truth'"),
         (["run", "--runs", "0"], "--runs must be positive"),
         (["run", "--steps", "-1"], "--steps must be positive"),
         (["run", "--backend", "hmc"], "unknown back-end 'hmc'"),

@@ -13,7 +13,8 @@ import scipy.optimize
 from numpyro.infer.util import log_likelihood, potential_energy
 
 from inference import GaussianBelief
-from models import softmax_arm, unflatten_theta
+from models import unflatten_theta
+from models.softmax_arm import softmax_arm
 
 #: The repository root and the test data folder.
 ROOT = Path(__file__).resolve().parent.parent.parent

@@ -15,7 +15,7 @@ import pytest
 from bandits.policies import POLICIES, decision_view, make_policy
 from bandits.policies.base import has_action_probs
 from inference.arms import arm_beliefs
-from inference.backends import BACKENDS
+from inference.backends import BACKENDS, factory_options
 from models import get_model
 
 K, C, F, RUNS = 2, 2, 3, 3
@@ -74,3 +74,12 @@ def test_every_policy_reads_the_belief(built, policy_name):
     if has_action_probs(policy):
         probs = np.asarray(info.action_probs)
         assert np.all(np.isfinite(probs)) and abs(probs.sum() - 1) < 1e-9, (name, policy_name, probs)
+
+
+@pytest.mark.parametrize("name", list(BACKENDS))
+def test_every_entry_declares_its_factorys_options(name):
+    """The options the CLI's help lists are the factory's keyword options, and its smoke options are among them."""
+    entry = BACKENDS[name]
+    assert entry.options == factory_options(name)
+    assert set(entry.smoke_options) <= set(entry.options), name
+    assert entry.description and "\n" not in entry.description

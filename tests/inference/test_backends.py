@@ -25,7 +25,7 @@ from inference.backends.svi import guide_gaussian, prior_params
 from inference.belief import SampleBelief
 from inference.history import append, empty_history
 from inference.model_density import flat_model
-from models import softmax_arm
+from models.softmax_arm import softmax_arm
 
 C, F, N = 2, 3, 25
 SIZES = dict(n_features=C, n_outcomes=F, capacity=32)

@@ -103,7 +103,7 @@ def test_class_means_of_a_long_raw_nuts_run_are_the_prior_s():
     """The fact the contrasts rest on, checked without them: NumPyro NUTS on the raw program."""
     from numpyro.infer import MCMC, NUTS
 
-    from models import softmax_arm
+    from models.softmax_arm import softmax_arm
 
     hist = _history(n=16)
     mcmc = MCMC(NUTS(softmax_arm), num_warmup=500, num_samples=1000, num_chains=2, chain_method="vectorized", progress_bar=False)

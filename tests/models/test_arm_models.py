@@ -24,10 +24,10 @@ from models import (
     available_models,
     check_model,
     get_model,
-    hierarchical_softmax,
     register_model,
 )
 from models.dirichlet_arm import exact_efe
+from models.hierarchical_softmax import hierarchical_softmax
 from models.layout import augment
 
 pytestmark = pytest.mark.slow  # long runs: make test runs them, make test-fast skips them

@@ -8,7 +8,8 @@ import scipy.special
 import scipy.stats
 from numpyro.infer.util import log_density
 
-from models import augment, flatten_theta, logits, n_params, sizes_from_dim, softmax_arm, unflatten_theta
+from models import augment, flatten_theta, logits, n_params, sizes_from_dim, unflatten_theta
+from models.softmax_arm import softmax_arm
 
 
 def test_layout_round_trip_and_order(rng):
