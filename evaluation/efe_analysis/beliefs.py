@@ -11,6 +11,7 @@ from evaluation.approximation_study.calibration import COEFFICIENT_MEASURES, bel
 from evaluation.efe_analysis.config import AnalysisConfig
 from evaluation.efe_analysis.trajectories import Inputs, analysis_spec, latent_belief, map_states
 from inference.backends import build_backend, is_sequential, keeps_history
+from inference.backends.base import with_history
 from inference.belief import GaussianBelief
 from inference.history import History
 from inference.outcome_integrals import get_integrals, sample_count
@@ -67,7 +68,7 @@ def fit_beliefs(
         start = backend.init(k_init, prior)
         last = jnp.maximum(hist.count - 1, 0)
         previous = History(hist.contexts, hist.outcomes, hist.mask & (jnp.arange(cap) < last), last)
-        new, _ = backend.update(k_update, start._replace(history=previous), hist.contexts[last], hist.outcomes[last])
+        new, _ = backend.update(k_update, with_history(start, previous), hist.contexts[last], hist.outcomes[last])
         state = jax.tree.map(lambda a, b: jnp.where(hist.count > 0, a, b), new, start)
         return to_belief(backend.belief(state))
 

@@ -34,23 +34,23 @@ def collect_states(instance, scenario, config: AnalysisConfig) -> States:
     of the target of their step for a binary model), and the preference is
     over those outcomes.
     """
-    from evaluation.runner import ExperimentConfig, run_experiment
+    from evaluation.experiment import simulate_scenario
 
     n_steps = max(config.state_steps) + 1
-    preferences, targets = scenario.schedule(instance, n_steps)
     model = get_model(config.model)
-    exp = ExperimentConfig(
+    simulation = simulate_scenario(  # resolved as every experiment is (evaluation.experiment.resolve_experiment)
+        scenario,
+        policies={"aif": ActiveInference(config.gamma)},
         n_runs=config.n_runs,
         n_steps=n_steps,
-        mode=scenario.mode,
         seed=config.seed,
-        prior_mean=scenario.prior_mean,
-        prior_var=scenario.prior_var,
         backend=default_backend(model),
+        instance=instance,
+        progress=False,
         model=model.name,
         model_options=config.model_options,
     )
-    draws, results = run_experiment(instance, {"aif": ActiveInference(config.gamma)}, preferences, targets, exp, progress=False)
+    draws, results, preferences, targets = simulation.draws, simulation.results, simulation.preferences, simulation.targets
     choice = results["aif"].choice
     observed = np.asarray(code_outcome(model, jnp.asarray(results["aif"].outcome), jnp.asarray(targets)[None]))
     contexts_all = np.asarray(draws.contexts)  # (R, T, K, C)

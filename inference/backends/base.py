@@ -13,6 +13,15 @@ A back-end is a NamedTuple of three pure functions:
   ``(state, info)``;
 - ``belief(state) -> Belief``: what the predictive interface and the policies see.
 
+A back-end that conditions on a history (its registry entry says
+``history=True``) keeps the arm's observations in the field ``history`` of
+its state, an :class:`~inference.history.History`: the runner and the Agent
+resize that buffer (:func:`inference.history.fit_histories`), and
+:func:`with_history` gives a state a stored history, so that one update of
+a back-end that is not sequential (``sequential=False``: its belief is a
+function of the whole history) conditions on all of it; the EFE analysis
+builds beliefs on stored histories so.
+
 All three act on one arm; the runner vmaps them over arms and runs. Every
 function jits and vmaps; states and infos are pytrees. Back-ends are built by
 name through :func:`inference.backends.get_backend`. This module imports
@@ -54,3 +63,16 @@ def history_sizes(spec, name: str) -> tuple[Any, int, int]:
     if int(spec.capacity) < 1:
         raise ValueError(f"back-end {name!r}: capacity must be positive, got {spec.capacity}")
     return spec.flat, int(spec.capacity), int(spec.n_features)
+
+
+def with_history(state, history):
+    """``state`` of a back-end that keeps a history, with ``history`` in place of its own (the contract above).
+
+    Raises
+    ------
+    ValueError
+        If the state has no ``history`` field (a back-end that keeps no history, or one that breaks the contract).
+    """
+    if "history" not in getattr(state, "_fields", ()):
+        raise ValueError(f"a back-end that keeps a history holds it in its state's 'history' field; a {type(state).__name__} has none")
+    return state._replace(history=history)

@@ -15,7 +15,10 @@ import pytest
 from bandits.policies import POLICIES, decision_view, make_policy
 from bandits.policies.base import has_action_probs
 from inference.arms import arm_beliefs
-from inference.backends import BACKENDS, factory_options
+from inference.backends import BACKENDS, batch_backends, factory_options, get_backend
+from inference.backends.base import with_history
+from inference.belief import prior_belief
+from inference.history import History, append
 from models import get_model
 
 K, C, F, RUNS = 2, 2, 3, 3
@@ -83,3 +86,32 @@ def test_every_entry_declares_its_factorys_options(name):
     assert entry.options == factory_options(name)
     assert set(entry.smoke_options) <= set(entry.options), name
     assert entry.description and "\n" not in entry.description
+
+
+@pytest.mark.parametrize("name", batch_backends())
+def test_a_history_backend_keeps_its_rows_in_its_states_history_field(name):
+    """The contract's history clause (inference.backends.base): the rows sit in ``state.history``, ``with_history``
+    puts stored rows there, and the next update appends to them; for laplace-batch (a function of the whole history)
+    one update on two stored rows gives the belief of three sequential updates."""
+    backend = get_backend(name, n_features=C, n_outcomes=F, capacity=8, **BACKENDS[name].smoke_options)
+    state = backend.init(jax.random.PRNGKey(0), prior_belief(C, F))
+    assert isinstance(state.history, History), name
+    rng = np.random.default_rng(1)
+    rows = [(jnp.asarray(rng.normal(size=C)), jnp.asarray(o)) for o in (2, 0, 1)]
+    update = jax.jit(backend.update)
+    stored = append(append(state.history, *rows[0]), *rows[1])
+    after, _ = update(jax.random.PRNGKey(1), with_history(state, stored), *rows[2])
+    assert int(after.history.count) == 3 and np.asarray(after.history.outcomes)[:3].tolist() == [2, 0, 1], name
+    if name == "laplace-batch":
+        sequential = state
+        for i, row in enumerate(rows):
+            sequential, _ = update(jax.random.PRNGKey(i), sequential, *row)
+        np.testing.assert_allclose(backend.belief(after).mean, backend.belief(sequential).mean, atol=1e-6)
+        np.testing.assert_allclose(backend.belief(after).cov, backend.belief(sequential).cov, atol=1e-6)
+
+
+def test_with_history_refuses_a_state_that_keeps_none():
+    backend = get_backend("laplace", n_features=C, n_outcomes=F)
+    state = backend.init(jax.random.PRNGKey(0), prior_belief(C, F))
+    with pytest.raises(ValueError, match="'history' field; a GaussianBelief has none"):
+        with_history(state, None)
