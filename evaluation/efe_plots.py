@@ -11,7 +11,13 @@ import xarray as xr  # noqa: E402
 from bandits.files import save_figure  # noqa: E402
 from evaluation.efe_analysis import analysis_tree, summary_table  # noqa: E402
 
-BACKEND_COLORS = {"laplace": "tab:orange", "laplace-batch": "tab:red", "nuts": "tab:blue", "vi": "tab:green"}
+
+def backend_color(name: str):
+    """The back-end's registry colour (:data:`inference.backends.BACKENDS`), or ``None`` (the next of the cycle)."""
+    from inference.backends import BACKENDS
+
+    entry = BACKENDS.get(name)
+    return entry.color if entry is not None else None
 
 
 def plot_error_distributions(ds: xr.Dataset, out) -> Path:
@@ -84,7 +90,7 @@ def plot_regret(ds: xr.Dataset, out) -> Path:
         x = np.arange(len(approx)) + (i - (len(backends) - 1) / 2) * width
         mean = table["final_regret"].sel(backend=name).values
         se = table["final_regret_se"].sel(backend=name).values
-        ax.bar(x, mean, width, yerr=se, label=name, color=BACKEND_COLORS.get(name), capsize=2)
+        ax.bar(x, mean, width, yerr=se, label=name, color=backend_color(name), capsize=2)
     ax.set_xticks(range(len(approx)), approx)
     ax.set_ylabel("final cumulative regret")
     runs = int(ds["final_regret"].count("regret_run").max())
@@ -104,7 +110,7 @@ def plot_efe_scatter(ds: xr.Dataset, out) -> Path:
     for ax, name in zip(axes[0], approx):
         for backend in ds["backend"].values:
             g = ds["G"].sel(approximation=name, backend=backend).values.ravel()
-            ax.scatter(ref, g, s=8, alpha=0.6, label=str(backend), color=BACKEND_COLORS.get(str(backend)))
+            ax.scatter(ref, g, s=8, alpha=0.6, label=str(backend), color=backend_color(str(backend)))
             lo, hi = min(lo, np.nanmin(g)), max(hi, np.nanmax(g))
         ax.plot([lo, hi], [lo, hi], "k--", lw=0.8)
         ax.set_title(name)

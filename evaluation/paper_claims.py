@@ -58,28 +58,23 @@ PAPER_POLICIES = ("aif", "ts", "ucb", "egreedy", "softmax")
 #: The classic policies, whose statistics come in two variants.
 CLASSIC = CLASSIC_KINDS
 
-#: What each policy knows when it decides (the report's table).
-KNOWLEDGE = {
-    "aif": "its Bayesian belief per site, each site's context now, the full preference p(o)",
-    "ts": "its belief per site, each site's context now, the current target",
-    "ids": "its belief per site, each site's context now, the current target (variance-based information gain)",
-    "bayes-ucb": "its belief per site, each site's context now, the current target, the horizon T",
-    "ucb": "per-site label counts, from which the hit rate of the current target; no context",
-    "egreedy": "per-site label counts, from which the hit rate of the current target; no context",
-    "softmax": "per-site label counts, from which the hit rate of the current target; no context",
-    "running": "the running mean of its rewards per site as collected (blind to a change of target); no context",
-    "oracle": "Theta* and the pixel each site shows now: picks the site of highest psi (the realised regret's reference)",
-}
+#: What a classic policy on the running mean of its rewards knows (the other variants: each entry's ``knows``).
+RUNNING_KNOWS = "the running mean of its rewards per site as collected (blind to a change of target); no context"
 
 
 def knowledge(name, ds: xr.Dataset | None = None) -> str:
-    """What the policy labelled ``name`` (in results ``ds``) knows: :data:`KNOWLEDGE` of its kind, of ``"running"`` for a
-    classic policy on the running mean, with the back-end and EFE approximation it ran with (:func:`policy_facts`)."""
+    """What the policy labelled ``name`` (in results ``ds``) knows: its kind's ``knows`` (:data:`bandits.policies.POLICIES`),
+    :data:`RUNNING_KNOWS` for a classic policy on the running mean, with the back-end and EFE approximation it ran with
+    (:func:`policy_facts`)."""
+    from bandits.policies import POLICIES
+
     facts = policy_facts(ds, name)
     if facts["statistics"] == "running":
-        return KNOWLEDGE["running"]
+        return RUNNING_KNOWS
     ran = [f"{what} `{facts[key]}`" for what, key in (("back-end", "backend"), ("EFE", "approximation")) if facts[key]]
-    return KNOWLEDGE.get(facts["kind"], "see its docstring") + (f" ({', '.join(ran)})" if ran else "")
+    entry = POLICIES.get(facts["kind"])
+    known = entry.knows if entry is not None and entry.knows else "see its docstring"
+    return known + (f" ({', '.join(ran)})" if ran else "")
 
 
 def _labels(ds: xr.Dataset, kinds, statistics: str | None = None) -> list[str]:

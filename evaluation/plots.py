@@ -5,18 +5,6 @@ import xarray as xr  # noqa: E402
 
 from bandits.files import save_figure  # noqa: E402
 
-#: A fixed colour per policy so figures compare at a glance.
-COLORS = {
-    "oracle": "black",
-    "aif": "tab:orange",
-    "softmax": "gold",
-    "ts": "tab:blue",
-    "ucb": "tab:green",
-    "egreedy": "tab:purple",
-    "ids": "tab:red",
-    "bayes-ucb": "tab:brown",
-}
-
 #: Axis label of each regret variable (the definitions: :mod:`evaluation.metrics`).
 REGRET_LABELS = {
     "realized_regret": "cumulative realised regret\n(oracle reward − policy reward)",
@@ -26,12 +14,15 @@ REGRET_LABELS = {
 
 
 def policy_style(name: str, ds: xr.Dataset | None = None) -> dict:
-    """Colour of the policy labelled ``name`` (of results ``ds``): its kind's, dashed for a classic policy on the
-    running mean (:func:`evaluation.results.policy_facts`)."""
+    """Colour of the policy labelled ``name`` (of results ``ds``): its kind's registry colour
+    (:data:`bandits.policies.POLICIES`, fixed so that figures compare at a glance), dashed for a classic policy on
+    the running mean (:func:`evaluation.results.policy_facts`)."""
+    from bandits.policies import POLICIES
     from evaluation.results import policy_facts
 
     facts = policy_facts(ds, name)
-    return {"color": COLORS.get(facts["kind"]), "ls": "--" if facts["statistics"] == "running" else "-"}
+    entry = POLICIES.get(facts["kind"])
+    return {"color": entry.color if entry is not None else None, "ls": "--" if facts["statistics"] == "running" else "-"}
 
 
 def regret_label(variable: str) -> str:

@@ -19,7 +19,6 @@ from bandits.files import write_text
 from evaluation.paper_claims import (  # noqa: F401  (re-exported: the notebooks and tests read them here)
     CLASSIC,
     HEADLINE,
-    KNOWLEDGE,
     MIN_RUNS,
     MIN_STEPS,
     PAPER_POLICIES,

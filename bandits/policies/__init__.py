@@ -28,6 +28,10 @@ class PolicyEntry(NamedTuple):
         holds them equal to the class's.
     statistics : bool
         A classic policy that takes ``statistics="target"`` or ``"running"``.
+    knows : str
+        What the policy knows when it decides, for the report's table (one line).
+    color : str, optional
+        Its colour in the figures (a Matplotlib colour); ``None`` takes the next of the cycle.
     """
 
     description: str
@@ -35,22 +39,75 @@ class PolicyEntry(NamedTuple):
     uses_belief: bool
     uses_truth: bool = False
     statistics: bool = False
+    knows: str = ""
+    color: str | None = None
 
 
 #: CLI name -> policy, whose class has the paper's hyperparameters as defaults.
+#: What a classic policy on the target's hit rate knows (``statistics="target"``, the default).
+_COUNTS = "per-site label counts, from which the hit rate of the current target; no context"
+
 POLICIES: dict[str, PolicyEntry] = {
-    "aif": PolicyEntry("active inference, gamma=30", "bandits.policies.active_inference:ActiveInference", uses_belief=True),
-    "ts": PolicyEntry("Thompson sampling", "bandits.policies.thompson:ThompsonSampling", uses_belief=True),
-    "ucb": PolicyEntry("UCB, c=0.8", "bandits.policies.ucb:UCB", uses_belief=False, statistics=True),
+    "aif": PolicyEntry(
+        "active inference, gamma=30",
+        "bandits.policies.active_inference:ActiveInference",
+        uses_belief=True,
+        knows="its Bayesian belief per site, each site's context now, the full preference p(o)",
+        color="tab:orange",
+    ),
+    "ts": PolicyEntry(
+        "Thompson sampling",
+        "bandits.policies.thompson:ThompsonSampling",
+        uses_belief=True,
+        knows="its belief per site, each site's context now, the current target",
+        color="tab:blue",
+    ),
+    "ucb": PolicyEntry(
+        "UCB, c=0.8",
+        "bandits.policies.ucb:UCB",
+        uses_belief=False,
+        statistics=True,
+        knows=_COUNTS,
+        color="tab:green",
+    ),
     "egreedy": PolicyEntry(
-        "epsilon-greedy, epsilon=0.3", "bandits.policies.epsilon_greedy:EpsilonGreedy", uses_belief=False, statistics=True
+        "epsilon-greedy, epsilon=0.3",
+        "bandits.policies.epsilon_greedy:EpsilonGreedy",
+        uses_belief=False,
+        statistics=True,
+        knows=_COUNTS,
+        color="tab:purple",
     ),
-    "softmax": PolicyEntry("Boltzmann, tau=0.1", "bandits.policies.boltzmann:Boltzmann", uses_belief=False, statistics=True),
-    "oracle": PolicyEntry("knows Theta*", "bandits.policies.oracle:Oracle", uses_belief=False, uses_truth=True),
+    "softmax": PolicyEntry(
+        "Boltzmann, tau=0.1",
+        "bandits.policies.boltzmann:Boltzmann",
+        uses_belief=False,
+        statistics=True,
+        knows=_COUNTS,
+        color="gold",
+    ),
+    "oracle": PolicyEntry(
+        "knows Theta*",
+        "bandits.policies.oracle:Oracle",
+        uses_belief=False,
+        uses_truth=True,
+        knows="Theta* and the pixel each site shows now: picks the site of highest psi (the realised regret's reference)",
+        color="black",
+    ),
     "ids": PolicyEntry(
-        "information-directed sampling", "bandits.policies.information_directed:InformationDirectedSampling", uses_belief=True
+        "information-directed sampling",
+        "bandits.policies.information_directed:InformationDirectedSampling",
+        uses_belief=True,
+        knows="its belief per site, each site's context now, the current target (variance-based information gain)",
+        color="tab:red",
     ),
-    "bayes-ucb": PolicyEntry("Bayes-UCB, c=0", "bandits.policies.bayes_ucb:BayesUCB", uses_belief=True),
+    "bayes-ucb": PolicyEntry(
+        "Bayes-UCB, c=0",
+        "bandits.policies.bayes_ucb:BayesUCB",
+        uses_belief=True,
+        knows="its belief per site, each site's context now, the current target, the horizon T",
+        color="tab:brown",
+    ),
 }
 
 

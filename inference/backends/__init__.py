@@ -43,6 +43,8 @@ class BackendEntry(NamedTuple):
         The factory's keyword options, for the CLI's help (naming them
         imports no JAX); the conformance suite holds them equal to the
         factory's signature.
+    color : str, optional
+        Its colour in the EFE analysis' figures (a Matplotlib colour); ``None`` takes the next of the cycle.
     """
 
     description: str
@@ -51,6 +53,7 @@ class BackendEntry(NamedTuple):
     sequential: bool = False
     smoke_options: dict = {}
     options: tuple = ()
+    color: str | None = None
 
 
 #: Name -> back-end.
@@ -60,12 +63,14 @@ BACKENDS: dict[str, BackendEntry] = {
         "inference.backends.online_laplace:online_laplace",
         history=False,
         sequential=True,
+        color="tab:orange",
     ),
     "laplace-batch": BackendEntry(
         "MAP and Hessian over the arm's whole history, from the NumPyro program",
         "inference.backends.batch_laplace:batch_laplace",
         history=True,
         options=("tol", "max_iter"),
+        color="tab:red",
     ),
     "nuts": BackendEntry(
         "NumPyro NUTS over the arm's whole history, warm-started",
@@ -73,6 +78,7 @@ BACKENDS: dict[str, BackendEntry] = {
         history=True,
         smoke_options={"num_warmup": 20, "num_samples": 20, "max_tree_depth": 3},
         options=("num_warmup", "num_samples", "max_tree_depth", "initial_step_size", "contrast", "dense_metric"),
+        color="tab:blue",
     ),
     "vi": BackendEntry(
         "NumPyro SVI with an autoguide (multivariate, normal or lowrank), warm-started",
@@ -80,6 +86,7 @@ BACKENDS: dict[str, BackendEntry] = {
         history=True,
         smoke_options={"num_steps": 20},
         options=("guide", "num_steps", "num_particles", "learning_rate", "rank", "contrast", "start", "scale_learning_rate"),
+        color="tab:green",
     ),
     "smc": BackendEntry(
         "sequential Monte Carlo: particles reweighted per observation, resampled and moved by HMC when their ESS falls",
@@ -98,6 +105,7 @@ BACKENDS: dict[str, BackendEntry] = {
             "contrast",
             "metric",
         ),
+        color="tab:purple",
     ),
 }
 

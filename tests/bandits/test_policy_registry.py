@@ -82,3 +82,15 @@ def test_naming_and_checking_policies_imports_no_jax():
         "catalog.check_policy_names('aif,ts'); p.classic_kinds(); print('jax' in sys.modules)"
     )
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
+
+
+def test_every_built_in_entry_says_what_it_knows_and_has_a_colour_of_its_own():
+    """The report's table and the figures read these; a registered policy without them still plots (the next colour)."""
+    from matplotlib.colors import is_color_like
+
+    from evaluation.plots import policy_style
+
+    colors = [entry.color for entry in POLICIES.values()]
+    assert all(is_color_like(c) for c in colors) and len(set(colors)) == len(colors)
+    assert all(entry.knows and "\n" not in entry.knows for entry in POLICIES.values())
+    assert policy_style("ucb") == {"color": "tab:green", "ls": "-"}

@@ -3,7 +3,8 @@
 import numpy as np
 
 from bandits import make_policy, synthetic_instance
-from evaluation.paper_claims import KNOWLEDGE, knowledge
+from bandits.policies import POLICIES
+from evaluation.paper_claims import RUNNING_KNOWS, knowledge
 from evaluation.plots import policy_style
 from evaluation.results import policy_facts, to_dataset
 from evaluation.runner import ExperimentConfig, run_experiment
@@ -30,9 +31,9 @@ def test_labels_that_do_not_say_what_a_policy_is_are_read_from_its_coordinates()
     assert ds["policy_statistics"].values.tolist() == ["running", "", "target", ""]
     assert ds["policy_backend"].values.tolist() == ["", "laplace", "", "laplace"]
     assert ds["policy_approximation"].values.tolist() == ["", "mc", "", ""]
-    assert knowledge("greedy-old", ds) == KNOWLEDGE["running"]
-    assert knowledge("aif (mine)", ds) == KNOWLEDGE["aif"] + " (back-end `laplace`, EFE `mc`)"
-    assert knowledge("plain", ds) == KNOWLEDGE["ucb"]
+    assert knowledge("greedy-old", ds) == RUNNING_KNOWS
+    assert knowledge("aif (mine)", ds) == POLICIES["aif"].knows + " (back-end `laplace`, EFE `mc`)"
+    assert knowledge("plain", ds) == POLICIES["ucb"].knows
     assert policy_style("greedy-old", ds)["ls"] == "--" and policy_style("plain", ds)["ls"] == "-"
     assert policy_style("aif (mine)", ds)["color"] == policy_style("aif")["color"] is not None
 

@@ -115,3 +115,13 @@ def test_with_history_refuses_a_state_that_keeps_none():
     state = backend.init(jax.random.PRNGKey(0), prior_belief(C, F))
     with pytest.raises(ValueError, match="'history' field; a GaussianBelief has none"):
         with_history(state, None)
+
+
+def test_every_entry_has_a_colour_of_its_own():
+    from matplotlib.colors import is_color_like
+
+    from evaluation.efe_plots import backend_color
+
+    colors = [backend_color(name) for name in BACKENDS]
+    assert all(is_color_like(c) for c in colors) and len(set(colors)) == len(colors)
+    assert backend_color("not-registered") is None
