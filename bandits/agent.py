@@ -3,7 +3,9 @@
 A robot loop calls :meth:`Agent.decide` with the contexts its sensor reads at
 each site, goes to the chosen site, and reports the outcome with
 :meth:`Agent.observe`. The scientist may change the preference at any time
-(:meth:`Agent.set_preference`). The state (beliefs, counts, rewards,
+(:meth:`Agent.set_preference`). Both calls run one agent's pure steps
+(:mod:`bandits.steps`), the functions the simulator's scan step runs, so an
+Agent given the simulator's draws and keys makes its choices. The state (beliefs, counts, rewards,
 preference, hyperparameters) is saved to netCDF and loaded back; no pickle
 (the file format: :mod:`bandits.agent_file`).
 Every decision followed by the outcome at the chosen site is also kept as a
