@@ -44,7 +44,12 @@ class RoundRobin:
 
 @pytest.fixture
 def round_robin():
-    entry = register_policy("round-robin", PolicyEntry("every site in turn", RoundRobin, uses_belief=False))
+    entry = register_policy(
+        "round-robin",
+        PolicyEntry(
+            "every site in turn", RoundRobin, uses_belief=False, knows="nothing but the step: every site in turn", color="tab:cyan"
+        ),
+    )
     yield entry
     del registry.POLICIES["round-robin"]
 
@@ -61,6 +66,12 @@ def test_a_policy_registered_from_outside_runs_from_the_cli_and_is_its_own_kind(
     assert main(argv) == 0
     ds = xr.open_dataset(out)
     assert list(ds["policy_kind"].values) == ["ucb", "round-robin"]
+    from evaluation.paper_claims import knowledge
+    from evaluation.plots import policy_style
+
+    # the report's table and the figures read the entry, as for a built-in policy
+    assert knowledge("round-robin", ds) == "nothing but the step: every site in turn"
+    assert policy_style("round-robin", ds) == {"color": "tab:cyan", "ls": "-"}
     choices = ds["choice"].sel(policy="round-robin").values
     n_arms = ds.sizes["arm"]
     np.testing.assert_array_equal(choices, np.tile(np.arange(7) % n_arms, (2, 1)))
