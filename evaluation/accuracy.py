@@ -100,9 +100,9 @@ def reference_posterior(
     prior_var=5.0,
 ) -> ReferencePosterior:
     """NumPyro NUTS on the softmax arm program (raw parameterisation), ``chains`` vectorised chains, checked by ArviZ."""
+    # NumPyro before ArviZ, or from_numpyro finds no numpyro.infer.initialization (tests/inference/test_backends.py says why)
+    from numpyro.infer import MCMC, NUTS  # isort: skip
     import arviz as az
-    import numpyro.infer  # noqa: F401  (before ArviZ: tests/inference/test_backends.py says why)
-    from numpyro.infer import MCMC, NUTS
 
     from models.softmax_arm import softmax_arm
 

@@ -84,3 +84,20 @@ def test_bench_accuracy_runs_every_kind_of_back_end_on_a_small_instance():
     assert "smc" in accuracy_verdicts(result)
     table = format_accuracy(result)
     assert "laplace-batch" in table and "smc: mean_error_max <= 0.25" in table and "smc, 32 particles" in table
+
+
+def test_the_reference_runs_in_a_fresh_process():
+    """ArviZ's from_numpyro needs NumPyro imported first; in a process where nothing else imported it (``aif-cmab bench
+    --accuracy``, since the packages import lazily) the reference must still convert its run."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np; from evaluation.accuracy import reference_posterior;"
+        "x = np.random.default_rng(0).normal(size=(3, 2));"
+        "r = reference_posterior(x, np.array([0, 1, 2]), 3, chains=2, draws=50, warmup=50);"
+        "print(r.draws.shape, 1.0 <= r.rhat < 2.0)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["(100,", "9)", "True"]
