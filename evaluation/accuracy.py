@@ -257,6 +257,7 @@ def sampling_floor(references, histories, n: int, n_draws: int, repeats: int, n_
     return _aggregate(per_arm)
 
 
+@with_precision
 def bench_accuracy(
     backends,
     *,
@@ -270,8 +271,12 @@ def bench_accuracy(
     backend_options: dict | None = None,
     progress: bool = False,
     variants: dict | None = None,
+    precision: str = "float64",
 ) -> dict:
     """The accuracy table: per back-end and count, the measures averaged over arms and lanes (the module docstring).
+
+    It computes at ``precision`` (:func:`models.computing_in`; float64 by default, as the CLI), so a call from Python
+    matches ``aif-cmab bench --accuracy`` whatever JAX's own default.
 
     ``lanes_per_arm * len(arms)`` lanes run at once (100 by default, the runner's runs), of which
     ``compared_lanes`` per arm are compared with the reference. ``variants`` (label -> ``(backend, options)``)
@@ -355,7 +360,7 @@ def run_accuracy_bench(backends=None, *, quick: bool = False, progress: bool = F
 
     backends = tuple(backends or available_backends())
     sizes = dict(arms=(0, 3), counts=(5, 20), lanes_per_arm=4, compared_lanes=2, reference_chains=2, reference_draws=500) if quick else {}
-    result = bench_accuracy(backends, progress=progress, **sizes)
+    result = bench_accuracy(backends, progress=progress, precision=precision, **sizes)
     result["machine"] = machine_info()
     result["quick"] = bool(quick)
     return result

@@ -101,3 +101,24 @@ def test_the_reference_runs_in_a_fresh_process():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["(100,", "9)", "True"]
+
+
+def test_bench_accuracy_computes_in_float64_when_called_from_python(monkeypatch):
+    """Not JAX's float32 default: a variant sweep from Python must match the CLI's numbers."""
+    from types import SimpleNamespace
+
+    import jax
+    import jax.numpy as jnp
+
+    import evaluation.accuracy as accuracy
+
+    seen = []
+
+    def record_and_stop(*args, **kwargs):
+        seen.append(jnp.zeros(()).dtype)
+        raise RuntimeError("stop")
+
+    monkeypatch.setattr(accuracy, "arm_histories", record_and_stop)
+    with jax.enable_x64(False), pytest.raises(RuntimeError, match="stop"):
+        accuracy.bench_accuracy([], instance=SimpleNamespace(n_outcomes=3))
+    assert seen == [jnp.float64]
