@@ -52,10 +52,6 @@ from models import get_model, with_precision
 HISTORY_OPTIONS = {"capacity": None, "bucket": DEFAULT_BUCKET}
 
 
-#: What one run carries from step to step (one agent's carry, :mod:`bandits.steps`).
-RunCarry = AgentCarry
-
-
 class StepRecord(NamedTuple):
     """What one run records per step."""
 
@@ -167,7 +163,7 @@ def make_step(policy, arms: ArmBeliefs, horizon):
     compiled loop serves every horizon).
     """
 
-    def step(carry: RunCarry, inputs):
+    def step(carry: AgentCarry, inputs):  # one run's carry (bandits.steps)
         key, draw, preference, target, t = inputs
         key_select, key_update = jax.random.split(key)
         arm, info = steps.decide(
@@ -260,7 +256,7 @@ def simulate_policy(
         return jax.vmap(one_run)(carry, run_keys, chunk_draws)
 
     program = policy_key(policy, treedef, traced)
-    carry = jax.vmap(lambda k: RunCarry.start(arms.init(k), n_arms, n_labels, dtype))(initial_state_keys(key, n_runs))
+    carry = jax.vmap(lambda k: AgentCarry.start(arms.init(k), n_arms, n_labels, dtype))(initial_state_keys(key, n_runs))
     carry = jax.tree.map(jnp.array, carry)  # own buffers, so donation is safe
     run_keys = jax.random.split(key, n_runs)
     length = chunk_length(n_steps)
