@@ -354,7 +354,7 @@ def combine(out_dir) -> xr.DataTree:
         raise ValueError(f"{out_dir} holds no finished cell")
     tree = {}
     for block, items in sorted(groups.items()):
-        combined = xr.combine_by_coords(items, combine_attrs="drop_conflicts", join="outer")
+        combined = xr.combine_by_coords(items, data_vars="all", combine_attrs="drop_conflicts", join="outer")
         tree[f"block{block}"] = combined
     out = xr.DataTree.from_dict(tree)
     out.attrs["skipped_files"] = ", ".join(skipped)

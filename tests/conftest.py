@@ -102,9 +102,11 @@ def _innermost_frames(dump: str, keep: int = 14) -> str:
 
 
 #: Modules run first, longest first (seconds of one worker, measured 2026-12-22 with a warm compilation cache):
-#: the docs build (its notebooks, 180 s) and the modules whose module-scoped fixtures fit models (30-80 s).
+#: the docs build (its notebooks, 180 s), the README's examples (about 120 s) and the modules whose
+#: module-scoped fixtures fit models (30-80 s).
 LONG_MODULES = (
     "tests/docs/test_site.py",
+    "tests/docs/test_readme.py",
     "tests/evaluation/test_inverse_aif.py",
     "tests/evaluation/test_efe_analysis.py",
     "tests/evaluation/test_approximation_study.py",
