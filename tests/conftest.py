@@ -4,6 +4,7 @@ Helpers that tests import live in ``tests/helpers`` (on the path through ``pytho
 """
 
 import os
+import signal
 
 os.environ.setdefault("JAX_ENABLE_X64", "1")
 # Compiling is most of the suite's time: XLA's CPU back-end optimises at LLVM level 1 here (the default is 2).
@@ -23,6 +24,12 @@ from inference.compilation_cache import cache_folder, enable_compilation_cache  
 
 os.environ.setdefault("AIF_CMAB_JAX_CACHE", str(cache_folder() or "off"))
 os.environ.setdefault("AIF_CMAB_CACHE", __import__("tempfile").mkdtemp(prefix="aif-cmab-cache-"))
+# A shell without job control starts a background command (`make test &`, nohup, a script's `cmd &`) with
+# SIGINT ignored, and every process it starts inherits that: the CLI then rightly keeps ignoring Ctrl-C, and the
+# tests that interrupt a command would test the shell (four failed so, 2026-12-22). The suite's processes take
+# Python's default handler back; a process they start then gets SIGINT at its default and reacts as a user's would.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
