@@ -1,5 +1,6 @@
 """Stage 2, reference: long NUTS runs per (state, arm), their convergence, the reference EFE and its terms."""
 
+import warnings
 from typing import NamedTuple
 
 import arviz as az
@@ -72,13 +73,39 @@ class Reference(NamedTuple):
     on_reference: dict  # every approximation's rule on the reference draws (reference_belief_grid): (S, K, A)
 
 
+#: The largest r_hat of the reference that passes without a warning (Vehtari et al. 2021 recommend 1.01 for a final
+#: result; the analysis' default run of 2 x 500 draws reaches about 1.01-1.03, so the warning is for a failed chain).
+RHAT_WARNING = 1.05
+
+
+def convergence_warning(rhat: np.ndarray) -> str | None:
+    """The warning a reference's worst-coordinate r_hat per (state, arm) calls for, or None.
+
+    A non-finite r_hat is a chain that never moved (zero variance within it: every proposal rejected, or too
+    few warmup steps to adapt the step size); ``np.max`` would hide it, so it is counted apart.
+    """
+    bad = ~np.isfinite(rhat)
+    high = np.isfinite(rhat) & (rhat > RHAT_WARNING)
+    if not bad.any() and not high.any():
+        return None
+    parts = []
+    if bad.any():
+        parts.append(f"{int(bad.sum())} of {rhat.size} (state, arm) pairs have a chain that never moved (r_hat not finite)")
+    if high.any():
+        parts.append(f"{int(high.sum())} have r_hat above {RHAT_WARNING} (largest {float(rhat[np.isfinite(rhat)].max()):.3f})")
+    return "the reference NUTS may not have converged: " + "; ".join(parts) + "; give it more warmup and draws"
+
+
 def reference_stage(inputs: Inputs, instance, config: AnalysisConfig, key) -> Reference:
     """Stage 2, reference: long NUTS runs per (state, arm), ArviZ's r_hat and bulk ESS, the reference EFE and its terms,
     and every approximation's rule applied to the reference draws (the integral part of the study's split)."""
     scenario = inputs.scenario
     run = reference_draws(inputs.states.histories, inputs.prior, key, config, scenario.prior_mean, scenario.prior_var, instance.n_outcomes)
     posterior = xr.Dataset({"latent": (("chain", "draw", "state", "arm", "latent_dim"), np.moveaxis(run.draws, (2, 3), (0, 1)))})
-    rhat = az.rhat(posterior)["latent"].max("latent_dim").values
+    rhat = az.rhat(posterior)["latent"].max("latent_dim", skipna=False).values
+    message = convergence_warning(rhat)
+    if message is not None:
+        warnings.warn(message, RuntimeWarning, stacklevel=2)
     ess = az.ess(posterior, method="bulk")["latent"].min("latent_dim").values
     draws = jnp.asarray(run.draws)
     terms = reference_terms(draws, inputs.contexts, inputs.log_pref, inputs.to_belief)

@@ -89,7 +89,8 @@ def summary_markdown(ds: xr.Dataset) -> str:
             f"model {config.get('model', 'softmax_arm')}",
             "",
             f"Reference: Monte Carlo over {config['reference_chains']} x {config['reference_draws']} NUTS draws per (state, arm); "
-            f"max r_hat {float(ds['reference_rhat'].max()):.3f}, min bulk ESS {float(ds['reference_ess_bulk'].min()):.0f}, "
+            f"max r_hat {float(ds['reference_rhat'].max(skipna=False)):.3f}, "
+            f"min bulk ESS {float(ds['reference_ess_bulk'].min(skipna=False)):.0f}, "
             f"median standard error of G_ref {float(ds['G_ref_se'].median()):.4f}.",
             f"Regret: final cumulative (pseudo-)regret of the AIF agent, {config['regret_runs']} runs x {config['regret_steps']} "
             "steps per pair, the same draws for every pair; mean ± standard error over runs. "

@@ -49,7 +49,7 @@ def test_dataset_dims_and_reference_convergence(analysis):
     assert ds["G"].dims == ("state", "arm", "backend", "approximation")
     assert dict(ds.sizes)["state"] == 2 and list(ds["backend"].values) == ["laplace", "nuts", "smc"]
     assert np.all(np.isfinite(ds["G"].values)) and np.all(np.isfinite(ds["G_ref"].values))
-    assert float(ds["reference_rhat"].max()) < 1.1
+    assert float(ds["reference_rhat"].max(skipna=False)) < 1.1  # a NaN (a chain that never moved) fails too
     assert np.all(np.isnan(ds["final_regret"].values))  # regret_runs = 0: skipped
 
 
@@ -206,7 +206,7 @@ def test_the_analysis_file_is_an_arviz_posterior(analysis, tmp_path):
     summary = az.summary(tree)
     assert len(summary) == theta[0, 0].size and np.all(np.isfinite(summary["r_hat"].astype(float)))
     # the thinned draws' r_hat agrees with the one computed from all draws (both near 1)
-    assert float(summary["r_hat"].astype(float).max()) < 1.1 and float(analysis["reference_rhat"].max()) < 1.1
+    assert float(summary["r_hat"].astype(float).max()) < 1.1 and float(analysis["reference_rhat"].max(skipna=False)) < 1.1
     arm = str(tree["posterior"]["arm"].values[0])
     az.plot_forest(tree, var_names=["theta"], coords={"state": [0], "arm": [arm], "outcome": ["pyrophyllite"]})
     az.plot_rank(tree, var_names=["theta"], coords={"state": [0], "arm": [arm], "coef": ["bias"], "outcome": ["pyrophyllite"]})
@@ -286,3 +286,23 @@ def test_analysis_of_the_dirichlet_arm_has_an_exact_reference(small):
         AnalysisConfig(model="dirichlet_arm")
     with pytest.raises(ValueError, match="one joint belief"):
         AnalysisConfig(model="hierarchical_softmax", backends=("nuts",))
+
+
+def test_a_reference_chain_that_never_moved_is_a_warning_not_hidden_by_the_maximum():
+    """ArviZ's r_hat of chains with no variance within them is not finite (or, by round-off, huge), and ``max``
+    over (state, arm) skips a NaN, so the non-finite ones are counted apart. Two healthy chains pass; a stuck chain
+    beside a moving one, or two stuck ones, are above the limit."""
+    import arviz as az
+    import xarray as xr
+
+    from evaluation.efe_analysis.reference import RHAT_WARNING, convergence_warning
+
+    draws = np.random.default_rng(0).normal(size=(2, 500, 3))  # chain, draw, (state, arm) pair
+    draws[:, :, 1] = [[-0.7], [0.4]]  # pair 1: both chains stuck at their starts (every proposal rejected)
+    draws[1, :, 2] = 0.4  # pair 2: the second chain stuck
+    rhat = az.rhat(xr.Dataset({"x": (("chain", "draw", "pair"), draws)}))["x"].values
+    assert rhat[0] < 1.01 and rhat[1] > 1e6 and 1.5 < rhat[2] < 5, rhat
+    assert convergence_warning(rhat[:1]) is None
+    assert "2 have r_hat above 1.05" in convergence_warning(rhat) and RHAT_WARNING == 1.05
+    message = convergence_warning(np.array([[1.001, np.inf], [np.nan, 1.2]]))
+    assert "2 of 4 (state, arm) pairs have a chain that never moved" in message and "1 have r_hat above 1.05 (largest 1.200)" in message
