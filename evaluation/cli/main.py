@@ -175,6 +175,23 @@ def _redeliver_swallowed_interrupts() -> None:
     sys.unraisablehook = hook
 
 
+def _end_after_signal(status: int, own_process: bool) -> int:
+    """``status`` for a caller from Python; in a process of its own, end it now with ``status``.
+
+    The signal's exception has unwound every ``with`` and ``finally`` (the writers removed their temporary
+    files, a sweep closed its cluster), but XLA's threads may still be running work the main thread dispatched
+    before it: JAX dispatches asynchronously. The interpreter's normal exit would then run C++ static
+    destructors under those threads, and XLA aborts ("recursive_mutex lock failed", status -6 instead of 143;
+    seen once in the suite, 2026-12-22). ``os._exit`` after flushing skips only that finalisation, as the
+    watchdog's exit does.
+    """
+    if not own_process:
+        return status
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)
+
+
 def main(argv=None) -> int:
     """Run one command; every failure is one line on stderr, never a traceback.
 
@@ -210,11 +227,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         _HANDLED.set()
         print(f"{where}: interrupted; finished files are kept, no partial file is left", file=sys.stderr)
-        return 130
+        return _end_after_signal(130, own_process=argv is None)
     except Terminated:
         _HANDLED.set()
         print(f"{where}: terminated; finished files are kept, no partial file is left", file=sys.stderr)
-        return 143
+        return _end_after_signal(143, own_process=argv is None)
     except Exception as err:  # a bug: one line here, the traceback in a log file
         log = _write_crash_log(args.command)
         print(f"{where}: internal error {type(err).__name__}: {err}; traceback in {log}", file=sys.stderr)
