@@ -175,6 +175,37 @@ def _redeliver_swallowed_interrupts() -> None:
     sys.unraisablehook = hook
 
 
+#: The signals (SIGINT, SIGTERM) the running command has received, in order (:func:`_recording`).
+_RECEIVED: list = []
+
+
+def _recording(handler):
+    """``handler``, first noting its signal in :data:`_RECEIVED`.
+
+    Native code that calls back into Python (MLIR's walk over a program while JAX hashes it for the
+    compilation cache, for one) turns an exception raised inside the callback into an exception of its own,
+    ``RuntimeError("Exception raised in callback: ... KeyboardInterrupt")``, chained to nothing. Without the
+    note, a Ctrl-C that lands there ended the command as a bug, status 3 with a crash log, instead of 130
+    (seen once in the suite, 2026-12-22); with it, :func:`main` knows that what went wrong came from the signal.
+    """
+
+    def record(signum, frame):
+        _RECEIVED.append(signum)
+        return handler(signum, frame)
+
+    return record
+
+
+def _stopped(where: str, signum: int, own_process: bool) -> int:
+    """The command was stopped by signal ``signum``: its one line, then its status (130 or 143)."""
+    import signal
+
+    _HANDLED.set()
+    what = "interrupted" if signum == signal.SIGINT else "terminated"
+    print(f"{where}: {what}; finished files are kept, no partial file is left", file=sys.stderr)
+    return _end_after_signal(128 + signum, own_process)
+
+
 def _end_after_signal(status: int, own_process: bool) -> int:
     """``status`` for a caller from Python; in a process of its own, end it now with ``status``.
 
@@ -211,7 +242,12 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     where = f"aif-cmab {args.command}"
-    previous = signal.signal(signal.SIGTERM, raise_terminated)
+    own = argv is None
+    _RECEIVED.clear()
+    previous = signal.signal(signal.SIGTERM, _recording(raise_terminated))
+    previous_int = signal.getsignal(signal.SIGINT)
+    if callable(previous_int):  # Python's KeyboardInterrupt, or a caller's handler; an ignored SIGINT stays ignored
+        signal.signal(signal.SIGINT, _recording(previous_int))
     if argv is None:  # a process of its own (not a call from Python, whose signals are the caller's)
         _run_with_fixed_hash_seed()  # before any work; the new image starts with default signal handlers
         _start_signal_watchdog(where)
@@ -221,23 +257,23 @@ def main(argv=None) -> int:
 
         enable_compilation_cache()
         return args.func(args)  # each command passes args.precision to the entry point it calls
-    except (ValueError, OSError, OverflowError) as err:
-        print(f"{where}: error: {str(err).splitlines()[0] if str(err) else type(err).__name__}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
-        _HANDLED.set()
-        print(f"{where}: interrupted; finished files are kept, no partial file is left", file=sys.stderr)
-        return _end_after_signal(130, own_process=argv is None)
+        return _stopped(where, signal.SIGINT, own)
     except Terminated:
-        _HANDLED.set()
-        print(f"{where}: terminated; finished files are kept, no partial file is left", file=sys.stderr)
-        return _end_after_signal(143, own_process=argv is None)
-    except Exception as err:  # a bug: one line here, the traceback in a log file
-        log = _write_crash_log(args.command)
+        return _stopped(where, signal.SIGTERM, own)
+    except Exception as err:
+        if _RECEIVED:  # raised because a signal's exception was turned into another one (see _recording)
+            return _stopped(where, _RECEIVED[0], own)
+        if isinstance(err, ValueError | OSError | OverflowError):
+            print(f"{where}: error: {str(err).splitlines()[0] if str(err) else type(err).__name__}", file=sys.stderr)
+            return 2
+        log = _write_crash_log(args.command)  # a bug: one line here, the traceback in a log file
         print(f"{where}: internal error {type(err).__name__}: {err}; traceback in {log}", file=sys.stderr)
         return 3
     finally:
         signal.signal(signal.SIGTERM, previous)
+        if callable(previous_int):
+            signal.signal(signal.SIGINT, previous_int)
 
 
 if __name__ == "__main__":

@@ -567,6 +567,38 @@ for error in (KeyboardInterrupt(), Terminated()):
 """
 
 
+def test_an_interrupt_that_native_code_turned_into_its_own_error_still_ends_as_an_interrupt(monkeypatch, capsys, tmp_path):
+    """MLIR's callbacks (JAX hashing a program for its compilation cache) turn a KeyboardInterrupt raised inside
+    them into ``RuntimeError("Exception raised in callback: ...")``: the command ends with 130 and its one line,
+    not as a bug (status 3, seen once in the suite). A RuntimeError with no signal behind it is still a bug."""
+    import signal
+
+    import evaluation.bench as bench
+    from evaluation.cli import main
+
+    def interrupted_inside_native_code(**kw):
+        try:
+            signal.raise_signal(signal.SIGINT)
+        except KeyboardInterrupt:
+            raise RuntimeError("Exception raised in callback: Traceback (most recent call last): ... KeyboardInterrupt: ") from None
+
+    def a_bug(**kw):
+        raise RuntimeError("a bug")
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        monkeypatch.setattr(bench, "run_bench", interrupted_inside_native_code)
+        assert main(["bench", "--out", str(tmp_path / "b.json")]) == 130
+        assert capsys.readouterr().err.strip() == "aif-cmab bench: interrupted; finished files are kept, no partial file is left"
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the caller's handler is back
+        monkeypatch.setattr(bench, "run_bench", a_bug)
+        assert main(["bench", "--out", str(tmp_path / "b.json")]) == 3
+        assert "internal error RuntimeError: a bug" in capsys.readouterr().err
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert not (tmp_path / "b.json").exists()
+
+
 def test_an_interrupt_swallowed_inside_a_gc_callback_is_delivered_again_not_printed():
     """The last stop's CI failure: SIGINT landed in JAX's ``_xla_gc_callback``; Python printed "Exception ignored" and a
     traceback. The CLI's unraisable hook raises it again in the main thread 20 ms later, so the command stops in order."""
