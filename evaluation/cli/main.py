@@ -248,7 +248,7 @@ def main(argv=None) -> int:
     previous_int = signal.getsignal(signal.SIGINT)
     if callable(previous_int):  # Python's KeyboardInterrupt, or a caller's handler; an ignored SIGINT stays ignored
         signal.signal(signal.SIGINT, _recording(previous_int))
-    if argv is None:  # a process of its own (not a call from Python, whose signals are the caller's)
+    if own:  # a process of its own (not a call from Python, whose signals are the caller's)
         _run_with_fixed_hash_seed()  # before any work; the new image starts with default signal handlers
         _start_signal_watchdog(where)
         _redeliver_swallowed_interrupts()
