@@ -106,8 +106,7 @@ def _start_signal_watchdog(where: str) -> None:
             if _HANDLED.is_set():  # the main thread stopped in order; let it finish
                 return
             remove_live_temporaries()
-            what = "interrupted" if data[0] == signal.SIGINT else "terminated"
-            os.write(2, f"{where}: {what}; finished files are kept, no partial file is left\n".encode())
+            os.write(2, f"{_stop_line(where, data[0])}\n".encode())
             os._exit(128 + data[0])
 
     threading.Thread(target=watch, name="aif-cmab-signal-watchdog", daemon=True).start()
@@ -196,13 +195,18 @@ def _recording(handler):
     return record
 
 
-def _stopped(where: str, signum: int, own_process: bool) -> int:
-    """The command was stopped by signal ``signum``: its one line, then its status (130 or 143)."""
+def _stop_line(where: str, signum: int) -> str:
+    """The one line a command stopped by SIGINT or SIGTERM prints (from the main thread or the watchdog)."""
     import signal
 
-    _HANDLED.set()
     what = "interrupted" if signum == signal.SIGINT else "terminated"
-    print(f"{where}: {what}; finished files are kept, no partial file is left", file=sys.stderr)
+    return f"{where}: {what}; finished files are kept, no partial file is left"
+
+
+def _stopped(where: str, signum: int, own_process: bool) -> int:
+    """The command was stopped by signal ``signum``: its one line, then its status (130 or 143)."""
+    _HANDLED.set()
+    print(_stop_line(where, signum), file=sys.stderr)
     return _end_after_signal(128 + signum, own_process)
 
 

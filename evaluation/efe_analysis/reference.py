@@ -84,16 +84,14 @@ def convergence_warning(rhat: np.ndarray) -> str | None:
     A non-finite r_hat is a chain that never moved (zero variance within it: every proposal rejected, or too
     few warmup steps to adapt the step size); ``np.max`` would hide it, so it is counted apart.
     """
-    bad = ~np.isfinite(rhat)
-    high = np.isfinite(rhat) & (rhat > RHAT_WARNING)
-    if not bad.any() and not high.any():
-        return None
+    finite = np.isfinite(rhat)
+    high = finite & (rhat > RHAT_WARNING)
     parts = []
-    if bad.any():
-        parts.append(f"{int(bad.sum())} of {rhat.size} (state, arm) pairs have a chain that never moved (r_hat not finite)")
+    if not finite.all():
+        parts.append(f"{int((~finite).sum())} of {rhat.size} (state, arm) pairs have a chain that never moved (r_hat not finite)")
     if high.any():
-        parts.append(f"{int(high.sum())} have r_hat above {RHAT_WARNING} (largest {float(rhat[np.isfinite(rhat)].max()):.3f})")
-    return "the reference NUTS may not have converged: " + "; ".join(parts) + "; give it more warmup and draws"
+        parts.append(f"{int(high.sum())} have r_hat above {RHAT_WARNING} (largest {float(rhat[finite].max()):.3f})")
+    return "the reference NUTS may not have converged: " + "; ".join(parts) + "; give it more warmup and draws" if parts else None
 
 
 def reference_stage(inputs: Inputs, instance, config: AnalysisConfig, key) -> Reference:

@@ -4,7 +4,8 @@ Every fenced ``bash`` block's commands and every ``python`` block run in one
 working folder, in the README's order, so that a command that reads what an
 earlier one wrote (``plot results/dynamic.nc``, ``report results``) is
 checked as a reader would meet it. Only sizes change (:data:`TINY`), and the
-README's placeholders (``CUBE.hdr``, ``SPEC.toml``) become small real files;
+names the README uses for a reader's own files (``CUBE.hdr``, ``SPEC.toml``)
+become small real files (:data:`STAND_INS`);
 the few commands that cannot run here are listed with the reason
 (:data:`NOT_RUN`). A command added to the README is run by this test, or the
 test fails until it is listed.
@@ -47,9 +48,9 @@ TINY = {
     ("instance", "build"): {"--sites": "4", "--site-size": ("100", "80")},
 }
 
-#: README placeholder or packaged input -> the file the test puts in its place (the packaged sweep spec runs
-#: 36 cells of 20 full-length runs; its tiny copy is made by :func:`write_tiny_files`).
-PLACEHOLDERS = {
+#: A name the README uses for a reader's own file, or a packaged input too large to run here -> the file the
+#: test puts in its place (the packaged sweep spec runs 36 cells of 20 full-length runs; :func:`write_tiny_files`).
+STAND_INS = {
     "CUBE.hdr": str(CUBE),
     "LABELS.hdr": "{tiny}/labels.hdr",
     "SPEC.toml": "{tiny}/sweep.toml",
@@ -64,8 +65,8 @@ def readme_blocks() -> list[tuple[str, str]]:
 
 def shell_commands(text: str) -> list[str]:
     """The commands of a bash block: continuations joined, comments and blank lines dropped."""
-    joined = text.replace("\\\n", " ")
-    return [" ".join(shlex.split(line, comments=True)) for line in joined.splitlines() if shlex.split(line, comments=True)]
+    words = (shlex.split(line, comments=True) for line in text.replace("\\\n", " ").splitlines())
+    return [" ".join(w) for w in words if w]
 
 
 def commands_in_comments(text: str) -> list[str]:
@@ -74,8 +75,8 @@ def commands_in_comments(text: str) -> list[str]:
 
 
 def tiny(command: str, tiny_dir: Path) -> list[str]:
-    """``argv`` of ``command`` (an ``aif-cmab`` line) at the tiny size of :data:`TINY`, placeholders replaced."""
-    argv = [PLACEHOLDERS.get(a, a).format(tiny=tiny_dir) for a in shlex.split(command)[1:] if a != "--full"]
+    """``argv`` of ``command`` (an ``aif-cmab`` line) at the tiny size of :data:`TINY`, with :data:`STAND_INS`."""
+    argv = [STAND_INS.get(a, a).format(tiny=tiny_dir) for a in shlex.split(command)[1:] if a != "--full"]
     for prefix, options in TINY.items():
         if tuple(argv[: len(prefix)]) != prefix:
             continue

@@ -303,6 +303,7 @@ def test_a_reference_chain_that_never_moved_is_a_warning_not_hidden_by_the_maxim
     rhat = az.rhat(xr.Dataset({"x": (("chain", "draw", "pair"), draws)}))["x"].values
     assert rhat[0] < 1.01 and rhat[1] > 1e6 and 1.5 < rhat[2] < 5, rhat
     assert convergence_warning(rhat[:1]) is None
-    assert "2 have r_hat above 1.05" in convergence_warning(rhat) and RHAT_WARNING == 1.05
+    assert f"2 have r_hat above {RHAT_WARNING}" in convergence_warning(rhat)
     message = convergence_warning(np.array([[1.001, np.inf], [np.nan, 1.2]]))
-    assert "2 of 4 (state, arm) pairs have a chain that never moved" in message and "1 have r_hat above 1.05 (largest 1.200)" in message
+    assert "2 of 4 (state, arm) pairs have a chain that never moved" in message
+    assert f"1 have r_hat above {RHAT_WARNING} (largest 1.200)" in message
