@@ -89,7 +89,7 @@ BACKENDS: dict[str, BackendEntry] = {
         color="tab:green",
     ),
     "smc": BackendEntry(
-        "sequential Monte Carlo: particles reweighted per observation, resampled and moved by HMC when their ESS falls",
+        "sequential Monte Carlo: particles reweighted per observation, resampled when their ESS falls, moved by HMC at every update",
         "inference.backends.smc:smc",
         history=True,
         sequential=True,
