@@ -112,6 +112,10 @@ def _check_arguments(args, approximations: str) -> None:
     from inference.validation import check_seed  # imports no JAX
 
     catalog.check_model_name(args.model)
+    for flag, names in (("--backends", _names(args.backends or "")), ("--approximations", _names(approximations))):
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(f"{flag} lists {', '.join(repeated)} twice; each is compared once")
     for name in _names(args.backends or ""):
         check_backend(name)
     for name in _names(approximations):
@@ -166,6 +170,9 @@ def _sizes(args) -> dict:
         from evaluation.approximation_study.gamma_grid import check_gamma_grid
 
         check_gamma_grid(sizes["gamma_grid"])
+    repeated = sorted({str(s) for s in sizes["state_steps"] if sizes["state_steps"].count(s) > 1})
+    if repeated:
+        raise ValueError(f"--state-steps lists {', '.join(repeated)} twice; each is compared once")
     if not sizes["state_steps"] or min(sizes["state_steps"]) < 1:
         raise ValueError(f"--state-steps must be steps >= 1 (a state after at least one decision), got {args.state_steps!r}")
     return sizes

@@ -78,6 +78,10 @@ class AnalysisConfig:
         if not np.isfinite(float(self.gamma)) or float(self.gamma) <= 0:
             raise ValueError(f"gamma must be finite and > 0, got {self.gamma}")
         object.__setattr__(self, "gamma_grid", check_gamma_grid(self.gamma_grid))
+        for label, values in (("back-end", self.backends), ("approximation", self.approximations), ("state step", self.state_steps)):
+            repeated = sorted({str(v) for v in values if list(values).count(v) > 1})
+            if repeated:
+                raise ValueError(f"{label} listed twice: {', '.join(repeated)} (each is compared once)")
         for name in self.backends:
             check_backend(name)
         model = get_model(self.model)

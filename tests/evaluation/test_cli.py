@@ -101,6 +101,10 @@ def test_run_then_plot(tmp_path, capsys):
         ),
         (["analyze-efe", "--backends", "hmc"], "unknown back-end 'hmc'"),
         (["analyze-efe", "--state-steps", "a,b"], "--state-steps must be comma-separated integers"),
+        # a name given twice was compared twice and failed after the work ("x and y must be the same size")
+        (["analyze-efe", "--backends", "laplace,nuts,laplace"], "--backends lists laplace twice"),
+        (["analyze-efe", "--approximations", "mc,laplace,mc"], "--approximations lists mc twice"),
+        (["analyze-efe", "--state-steps", "3,10,3"], "--state-steps lists 3 twice"),
         (["plot", "missing.nc"], "no such results file"),
         (["run", "--instance", "missing.nc"], "no such instance file"),
         (["instance", "build", "missing.nc", "--out", "i.nc"], "no such scene file"),

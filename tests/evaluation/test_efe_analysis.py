@@ -240,6 +240,12 @@ def test_bad_analysis_config():
         AnalysisConfig(approximations=("exact",))
     with pytest.raises(ValueError, match="2 chains"):
         AnalysisConfig(reference_chains=1)
+    with pytest.raises(ValueError, match="back-end listed twice: nuts"):
+        AnalysisConfig(backends=("nuts", "laplace", "nuts"))
+    with pytest.raises(ValueError, match="approximation listed twice: mc"):
+        AnalysisConfig(approximations=("mc", "mc"))
+    with pytest.raises(ValueError, match="state step listed twice: 5"):
+        AnalysisConfig(state_steps=(5, 20, 5))
     for bad in (-1, 2.5, True):
         with pytest.raises(ValueError, match="keep_draws must be an integer"):
             AnalysisConfig(keep_draws=bad)
