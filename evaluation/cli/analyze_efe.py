@@ -3,7 +3,7 @@
 import json
 import time
 
-from evaluation.cli.common import backend_help, model_help, model_option_help, named_instance, parse_options
+from evaluation.cli.common import backend_help, comma_names, model_help, model_option_help, named_instance, parse_options
 from inference.outcome_integrals import APPROXIMATIONS as ALL_APPROXIMATIONS
 
 #: ``--quick``'s approximations: the paper's (laplace) and the reference's rule (mc); with the back-ends laplace
@@ -100,10 +100,6 @@ def _add_preset_and_checkpoint_arguments(efe) -> None:
     efe.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def _names(text):
-    return tuple(s.strip() for s in text.split(",") if s.strip())
-
-
 def _check_arguments(args, approximations: str) -> None:
     """The checks that need no JAX, first: a wrong name or size answers at once (:mod:`evaluation.cli.catalog`)."""
     from bandits.files import check_output_path
@@ -112,13 +108,9 @@ def _check_arguments(args, approximations: str) -> None:
     from inference.validation import check_seed  # imports no JAX
 
     catalog.check_model_name(args.model)
-    for flag, names in (("--backends", _names(args.backends or "")), ("--approximations", _names(approximations))):
-        repeated = sorted({n for n in names if names.count(n) > 1})
-        if repeated:
-            raise ValueError(f"{flag} lists {', '.join(repeated)} twice; each is compared once")
-    for name in _names(args.backends or ""):
+    for name in comma_names(args.backends, "--backends"):
         check_backend(name)
-    for name in _names(approximations):
+    for name in comma_names(approximations, "--approximations"):
         catalog.check_approximation_name(name)
     if args.seed is not None:
         check_seed(args.seed, "--seed")
@@ -157,12 +149,12 @@ def _sizes(args) -> dict:
     given = dict(n_runs=args.runs, state_steps=args.state_steps, regret_runs=args.regret_runs, regret_steps=args.regret_steps)
     sizes.update({k: v for k, v in given.items() if v is not None})  # a size given on the command line wins over a preset
     try:
-        sizes["state_steps"] = tuple(int(s) for s in _names(sizes["state_steps"]))
+        sizes["state_steps"] = tuple(int(s) for s in comma_names(sizes["state_steps"]))
     except ValueError:
         raise ValueError(f"--state-steps must be comma-separated integers, got {sizes['state_steps']!r}") from None
     if args.gammas is not None:
         try:
-            sizes["gamma_grid"] = tuple(float(g) for g in _names(args.gammas))
+            sizes["gamma_grid"] = tuple(float(g) for g in comma_names(args.gammas))
         except ValueError:
             raise ValueError(f"--gammas must be comma-separated numbers, got {args.gammas!r}") from None
         if not sizes["gamma_grid"]:
@@ -170,9 +162,7 @@ def _sizes(args) -> dict:
         from evaluation.approximation_study.gamma_grid import check_gamma_grid
 
         check_gamma_grid(sizes["gamma_grid"])
-    repeated = sorted({str(s) for s in sizes["state_steps"] if sizes["state_steps"].count(s) > 1})
-    if repeated:
-        raise ValueError(f"--state-steps lists {', '.join(repeated)} twice; each is compared once")
+    comma_names(",".join(map(str, sizes["state_steps"])), "--state-steps")  # checked as integers: 5 and 05 are one step
     if not sizes["state_steps"] or min(sizes["state_steps"]) < 1:
         raise ValueError(f"--state-steps must be steps >= 1 (a state after at least one decision), got {args.state_steps!r}")
     return sizes
@@ -203,8 +193,8 @@ def handle(args) -> int:
 
     config = AnalysisConfig(
         scenario=args.scenario,
-        backends=_names(_backends(args)),
-        approximations=_names(approximations),
+        backends=comma_names(_backends(args)),
+        approximations=comma_names(approximations),
         seed=args.seed,
         model=args.model,
         model_options=parse_options(args.model_option, "--model-option"),

@@ -2,6 +2,8 @@
 
 import time
 
+from evaluation.cli.common import comma_names
+
 
 def add_parser(sub) -> None:
     """Add the ``bench`` command to the subparsers ``sub``."""
@@ -54,7 +56,7 @@ def handle(args) -> int:
     from inference.backends import check_backend
 
     t0 = time.perf_counter()
-    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    backends = list(comma_names(args.backends, "--backends"))
     for name in backends:
         check_backend(name)
     out = check_output_path(args.out or ("results/accuracy.json" if args.accuracy else "results/bench.json"), what="--out")

@@ -1,4 +1,17 @@
-"""Helpers that several commands share: ``KEY=VALUE`` options, instances by name, and help texts read from the registries."""
+"""Helpers that several commands share: ``KEY=VALUE`` options, comma-separated names, instances by name, help texts from the registries."""
+
+
+def comma_names(text, flag: str | None = None) -> tuple:
+    """The names of a comma-separated list (``"laplace, nuts,"`` -> ``("laplace", "nuts")``), empty entries dropped.
+
+    With ``flag``, a name given twice is refused: each name is compared (or timed) once, and a repeat
+    used to be run twice and then fail where the results met.
+    """
+    names = tuple(s.strip() for s in (text or "").split(",") if s.strip())
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if flag is not None and repeated:
+        raise ValueError(f"{flag} lists {', '.join(repeated)} twice; each is taken once")
+    return names
 
 
 def parse_options(pairs, flag: str = "--backend-option") -> dict:

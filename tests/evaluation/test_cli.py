@@ -105,6 +105,7 @@ def test_run_then_plot(tmp_path, capsys):
         (["analyze-efe", "--backends", "laplace,nuts,laplace"], "--backends lists laplace twice"),
         (["analyze-efe", "--approximations", "mc,laplace,mc"], "--approximations lists mc twice"),
         (["analyze-efe", "--state-steps", "3,10,3"], "--state-steps lists 3 twice"),
+        (["bench", "--backends", "smc,laplace,smc"], "--backends lists smc twice"),
         (["plot", "missing.nc"], "no such results file"),
         (["run", "--instance", "missing.nc"], "no such instance file"),
         (["instance", "build", "missing.nc", "--out", "i.nc"], "no such scene file"),
