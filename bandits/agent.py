@@ -29,7 +29,7 @@ from inference.backends import fallback_backend
 from inference.backends.base import info_dict
 from inference.history import DEFAULT_BUCKET
 from inference.memo import Same
-from inference.validation import check_context, check_count, check_index, check_outcome, check_seed
+from inference.validation import check_context, check_count, check_index, check_key, check_outcome, check_seed
 from models import check_precision, get_model, with_precision
 
 
@@ -162,6 +162,8 @@ class Agent:
             from inference.compilation_cache import enable_compilation_cache
 
             enable_compilation_cache()
+        if isinstance(label_names, str):  # a string is a sequence of characters, never meant as one label per letter
+            raise ValueError(f"label_names must be a sequence of names, got the string {label_names!r}")
         self.label_names = tuple(str(n) for n in label_names)
         if len(set(self.label_names)) != len(self.label_names) or len(self.label_names) < 2:
             raise ValueError(f"label names must be at least two and unique, got {list(self.label_names)}")
@@ -276,7 +278,12 @@ class Agent:
 
     @with_precision
     def decide(self, key, contexts) -> int:
-        """Choose an arm given the contexts ``(K, C)`` that the sites show now."""
+        """Choose an arm given the contexts ``(K, C)`` that the sites show now, with ``key`` a JAX PRNG key.
+
+        ``key`` is ``jax.random.key(seed)`` or ``jax.random.PRNGKey(seed)`` (anything else, a bare seed
+        included, is a ``ValueError``); the same key on the same state gives the same choice.
+        """
+        key = check_key(key)
         contexts = _as_array(contexts, self._dtype, "contexts")
         check_context(contexts, self.n_features, name="contexts", batch_shape=(self.n_arms,))
         arm, info = self._decide(
@@ -330,6 +337,8 @@ class Agent:
             )
         if key is None:  # a fresh key per update, from the agent's own seed and the updates made so far
             key = self._key(int(self.counts.sum()))
+        else:
+            key = check_key(key)
         carry = self._carry(self._sized(self.state, arm))  # room for this observation
         carry, info = self._observe(key, carry, jnp.asarray(arm), context, jnp.asarray(outcome), jnp.asarray(self.target))
         state = jax.block_until_ready(carry.state)

@@ -81,6 +81,25 @@ def check_seed(value, name: str = "seed") -> int:
     return int(value)
 
 
+def check_key(key, name: str = "key"):
+    """``key`` when it is one JAX PRNG key: a typed key of shape () (``jax.random.key``) or the raw uint32 data of
+    one key of the default implementation (``jax.random.PRNGKey``); else a ``ValueError`` naming it.
+
+    JAX's own error for a seed given where a key belongs (``decide(0, ...)``) speaks of "invalid PRNG key data".
+    """
+    import jax
+    import jax.numpy as jnp
+
+    if isinstance(key, jax.Array) and jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        if key.shape == ():
+            return key
+    elif isinstance(key, jax.Array | np.ndarray) and key.dtype == np.uint32:
+        if key.shape == jax.eval_shape(lambda: jax.random.key_data(jax.random.key(0))).shape:
+            return key
+    shown = f"an array of shape {key.shape} and dtype {key.dtype}" if hasattr(key, "shape") and hasattr(key, "dtype") else repr(key)
+    raise ValueError(f"{name} must be one JAX PRNG key (jax.random.key(seed) or jax.random.PRNGKey(seed)), got {shown}")
+
+
 #: An environment variable that caps the memory aif-cmab may plan to use, in bytes (for a shared machine, and for tests).
 MEMORY_LIMIT_ENV = "AIF_CMAB_MEMORY_LIMIT"
 

@@ -156,6 +156,24 @@ def _same(a, b):
     return all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b))
 
 
+@pytest.mark.parametrize(
+    "key",
+    [None, 0, -1, "key", np.zeros(3, np.uint32), np.zeros(2, np.int64), jax.random.split(jax.random.key(0), 2)],
+    ids=["none", "seed-0", "seed-minus-1", "string", "uint32-3", "int64-2", "two-typed-keys"],
+)
+def test_a_key_that_is_not_one_prng_key_is_refused_by_name_and_changes_nothing(agent_with_history, key):
+    """A bare seed where a key belongs was JAX's 'invalid PRNG key data' (decide) or an unchecked key (observe)."""
+    agent, x = agent_with_history, np.zeros((3, 2))
+    before = _snapshot(agent)
+    with pytest.raises(ValueError, match="key must be one JAX PRNG key"):
+        agent.decide(key, x)
+    if key is not None:  # observe's key is optional: None is the agent's own
+        with pytest.raises(ValueError, match="key must be one JAX PRNG key"):
+            agent.observe(0, x[0], 1, key=key)
+    assert _same(before, _snapshot(agent))
+    assert agent.decide(jax.random.key(5), x) == agent.decide(jax.random.PRNGKey(5), x)  # both kinds of key are taken
+
+
 @pytest.mark.parametrize("scale", [1e2, 1e6, 3e7, 1e12, 1e300])
 def test_a_glitched_reading_is_refused_or_gives_a_finite_belief(agent_with_history, scale):
     agent = agent_with_history
@@ -261,6 +279,7 @@ def test_a_preferred_label_is_an_index_or_a_name_never_a_number_made_one(agent_w
         ({"n_features": 0}, "n_features must be"),
         ({"label_names": ["a", "a", "b"]}, "label names must be at least two and unique"),
         ({"label_names": ["only"]}, "label names must be at least two"),
+        ({"label_names": "abc"}, "label_names must be a sequence of names, got the string 'abc'"),
         ({"horizon": 10.5}, "horizon must be a positive integer"),
         ({"bucket": 0}, "bucket must be a positive integer"),
     ],
