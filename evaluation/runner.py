@@ -43,7 +43,7 @@ from inference.backends import batch_backends, check_backend, keeps_history
 from inference.backends.base import info_dict
 from inference.history import DEFAULT_BUCKET, history_length
 from inference.validation import check_count, check_memory, check_seed
-from models import get_model, with_precision
+from models import check_model_options, get_model, with_precision
 
 #: Options of a batch back-end's history that the runner reads (the back-end never sees them):
 #: ``capacity``, the most rows one arm (a pooled model: all arms) may hold, ``n_steps`` by default;
@@ -85,6 +85,7 @@ class ExperimentConfig:
         check_backend(self.backend)
         get_model(self.model)
         check_prior(self.prior_mean, self.prior_var)
+        check_model_options(self.model_options)
         self.history_options()
 
     def history_options(self) -> tuple[int | None, int | None]:

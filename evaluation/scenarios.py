@@ -265,10 +265,11 @@ def _check_values(scenario, path) -> None:
         except ValueError as err:
             raise ValueError(f"{path}: preference.vectors[{i}]: {err}") from None
     from inference.backends import check_backend
-    from models import get_model
+    from models import check_model_options, get_model
 
     try:
         check_backend(scenario.backend)
+        check_model_options(scenario.model_options)
         get_model(scenario.model).bind(2, 2, **scenario.model_options)
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None

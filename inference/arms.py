@@ -35,7 +35,7 @@ from inference.backends import Backend, backend_spec, build_backend
 from inference.belief import GaussianBelief, LatentBelief, SampleBelief, is_draws, prior_belief
 from inference.history import fit_histories
 from inference.memo import Same, frozen, remember
-from models import get_model
+from models import check_model_options, get_model
 
 #: The ``fold_in`` tag of the key that starts the beliefs (``ArmBeliefs.init``), apart from the per-step
 #: keys (the runner folds the step index t < T into each run's key, the Agent its update count).
@@ -192,9 +192,10 @@ def build_arm_beliefs(
     ValueError
         For an unknown back-end or model, a missing capacity, the online
         back-end with a model that has no online update, a prior mean that is
-        not finite or a prior variance that is not positive and finite.
+        not finite or a prior variance that is not positive and finite, or either among the model options.
     """
     check_prior(prior_mean, prior_var)
+    check_model_options(model_options)
     spec = backend_spec(
         backend,
         model=model,

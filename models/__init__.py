@@ -35,6 +35,7 @@ _EXPORTS = {
     "ModelEntry": "models.registry",
     "available_models": "models.registry",
     "check_model_name": "models.registry",
+    "check_model_options": "models.registry",
     "get_model": "models.registry",
     "register_model": "models.registry",
     "register_model_entry": "models.registry",

@@ -149,6 +149,26 @@ def available_models() -> tuple[str, ...]:
     return tuple(MODELS)
 
 
+#: The hyperparameters a program with the paper's Gaussian prior takes from the prior's own arguments
+#: (``prior_mean=``, ``prior_var=``: a scenario's ``[prior]`` table), never from the model options.
+PRIOR_ARGUMENTS = ("prior_mean", "prior_var")
+
+
+def check_model_options(model_options) -> None:
+    """Refuse ``prior_mean`` or ``prior_var`` among the model options.
+
+    They are the prior's own arguments. As a model option a batch back-end's program took the value while the
+    online Laplace back-end kept the prior argument's, so that two back-ends of one analysis compared different
+    priors without a word.
+    """
+    given = sorted(set(model_options or {}) & set(PRIOR_ARGUMENTS))
+    if given:
+        raise ValueError(
+            f"{', '.join(given)} is the prior's own argument, not a model option: give it as {given[0]}= "
+            "(arm_beliefs, the Agent) or in a scenario file's [prior] table (aif-cmab run or analyze-efe --scenario FILE)"
+        )
+
+
 def check_model_name(name: str | None) -> None:
     """Raise ``ValueError`` naming the registered models when ``name`` is not one (``None``, the default model, passes)."""
     if name is not None and name not in MODELS:

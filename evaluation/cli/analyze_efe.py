@@ -106,8 +106,10 @@ def _check_arguments(args, approximations: str) -> None:
     from evaluation.cli import catalog
     from inference.backends import check_backend
     from inference.validation import check_seed  # imports no JAX
+    from models.registry import check_model_options
 
     catalog.check_model_name(args.model)
+    check_model_options(parse_options(args.model_option, flag="--model-option"))
     for name in comma_names(args.backends, "--backends"):
         check_backend(name)
     for name in comma_names(approximations, "--approximations"):

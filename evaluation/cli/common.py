@@ -114,14 +114,18 @@ def model_help(default: str | None = None) -> str:
 
 def model_option_help() -> str:
     """``--model-option``'s help: each model's hyperparameters with their defaults, from :data:`models.MODELS`."""
-    from models.registry import MODELS
+    from models.registry import MODELS, PRIOR_ARGUMENTS
+
+    def options(entry):
+        return {k: v for k, v in entry.hyperparameters.items() if k not in PRIOR_ARGUMENTS}
 
     listed = "; ".join(
-        f"{name} {', '.join(f'{k}={v}' for k, v in entry.hyperparameters.items())}"
-        for name, entry in MODELS.items()
-        if entry.hyperparameters
+        f"{name} {', '.join(f'{k}={v}' for k, v in options(entry).items())}" for name, entry in MODELS.items() if options(entry)
     )
-    return f"a hyperparameter of the model's program, repeatable ({listed})"
+    return (
+        f"a hyperparameter of the model's program, repeatable ({listed}); the prior's prior_mean and prior_var "
+        "are the scenario's [prior] table"
+    )
 
 
 def mode_help() -> str:

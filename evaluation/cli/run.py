@@ -61,7 +61,7 @@ def add_parser(sub) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help=model_option_help() + "; prior_mean and prior_var come from the scenario",
+        help=model_option_help(),
     )
     run.add_argument(
         "--efe",
@@ -95,6 +95,7 @@ def handle(args) -> int:
     from evaluation.scenarios import get_scenario, scenario_policy_labels
     from inference.backends import check_backend
     from inference.validation import check_seed  # imports no JAX
+    from models.registry import check_model_options
 
     if args.runs is not None and args.runs <= 0:
         raise ValueError(f"--runs must be positive, got {args.runs}")
@@ -103,6 +104,7 @@ def handle(args) -> int:
     if args.backend is not None:
         check_backend(args.backend)
     catalog.check_model_name(args.model)
+    check_model_options(parse_options(args.model_option, flag="--model-option"))
     catalog.check_mode(args.mode)
     catalog.check_approximation_name(args.efe)
     if args.seed is not None:

@@ -8,7 +8,7 @@ from bandits.efe import METHODS
 from inference.backends import check_backend
 from inference.outcome_integrals import get_integrals
 from inference.validation import check_count
-from models import get_model
+from models import check_model_options, get_model
 
 #: Draws of a Gaussian belief of a model other than the softmax arm (as :func:`inference.arms.arm_beliefs`).
 BELIEF_DRAWS = 512
@@ -85,6 +85,7 @@ class AnalysisConfig:
         for name in self.backends:
             check_backend(name)
         model = get_model(self.model)
+        check_model_options(self.model_options)
         if model.pooled:
             raise ValueError(f"the analysis refits each arm on its own history; the pooled model {model.name!r} has one joint belief")
         if "laplace" in self.backends and not model.gaussian_prior:

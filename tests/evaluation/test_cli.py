@@ -106,6 +106,8 @@ def test_run_then_plot(tmp_path, capsys):
         (["analyze-efe", "--approximations", "mc,laplace,mc"], "--approximations lists mc twice"),
         (["analyze-efe", "--state-steps", "3,10,3"], "--state-steps lists 3 twice"),
         (["bench", "--backends", "smc,laplace,smc"], "--backends lists smc twice"),
+        (["run", "--model-option", "prior_var=abc"], "prior_var is the prior's own argument, not a model option"),
+        (["analyze-efe", "--model-option", "prior_mean=1"], "prior_mean is the prior's own argument, not a model option"),
         (["plot", "missing.nc"], "no such results file"),
         (["run", "--instance", "missing.nc"], "no such instance file"),
         (["instance", "build", "missing.nc", "--out", "i.nc"], "no such scene file"),

@@ -246,6 +246,8 @@ def test_bad_analysis_config():
         AnalysisConfig(approximations=("mc", "mc"))
     with pytest.raises(ValueError, match="state step listed twice: 5"):
         AnalysisConfig(state_steps=(5, 20, 5))
+    with pytest.raises(ValueError, match="prior_var is the prior's own argument"):
+        AnalysisConfig(model_options={"prior_var": 2.0})  # the back-ends took it unequally (see check_model_options)
     for bad in (-1, 2.5, True):
         with pytest.raises(ValueError, match="keep_draws must be an integer"):
             AnalysisConfig(keep_draws=bad)

@@ -282,6 +282,8 @@ def test_a_preferred_label_is_an_index_or_a_name_never_a_number_made_one(agent_w
         ({"label_names": "abc"}, "label_names must be a sequence of names, got the string 'abc'"),
         ({"horizon": 10.5}, "horizon must be a positive integer"),
         ({"bucket": 0}, "bucket must be a positive integer"),
+        ({"model_options": {"prior_mean": 1.0}}, "prior_mean is the prior's own argument, not a model option"),
+        ({"backend": "nuts", "model_options": {"prior_var": 2.0}}, "prior_var is the prior's own argument"),
     ],
 )
 def test_agent_sizes_are_integers_and_names_unique(kwargs, message):

@@ -67,6 +67,8 @@ def test_a_user_scenario_by_path_and_by_folder(tmp_path, monkeypatch):
         (lambda t: 'model = "gaussian_process"\n' + t, "mine.toml: unknown model 'gaussian_process'"),
         (lambda t: 'model = "dirichlet_arm"\n' + t + "[model_options]\nalpha = 2.0\n", "no hyperparameter alpha"),
         (lambda t: 'backend = "hmc"\n' + t, "unknown back-end 'hmc'"),
+        # the prior as a model option reached a batch back-end's program but not the online Laplace's prior
+        (lambda t: t + "[model_options]\nprior_var = 2.0\n", "mine.toml: prior_var is the prior's own argument"),
         (
             lambda t: t.replace("[policies.oracle]", '[policies."ucb (x)"]\npolicy = "ucb"\nstatistics = "mean"'),
             "policy ucb: statistics must be one of 'target', 'running'",
