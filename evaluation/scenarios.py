@@ -145,12 +145,20 @@ def policy_from_table(label: str, table: dict):
 
 
 def read_toml(path, kind: str) -> dict:
-    """Parse a TOML file; a missing file or a syntax error is a ``ValueError`` naming the file and its ``kind``."""
+    """Parse a TOML file; a missing, unreadable or non-text file or a syntax error is a ``ValueError`` naming the file and its ``kind``."""
     path = Path(path)
     if not path.exists():
         raise ValueError(f"no such {kind}: {path}")
+    if path.is_dir():
+        raise ValueError(f"{kind} {path} is a folder, not a TOML file")
     try:
-        return tomllib.loads(path.read_text())
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"{kind} {path} is not a text file (TOML is UTF-8 text)") from None
+    except OSError as err:
+        raise ValueError(f"cannot read {kind} {path}: {err.strerror or err}") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ValueError(f"{path}: {err}") from None
 

@@ -113,3 +113,19 @@ def test_a_scenario_sets_the_model_and_the_backend_options(tmp_path):
         {"concentration": 2.0},
         {"num_steps": 5},
     )
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda p: p.mkdir(), "scenario file .*mine.toml is a folder, not a TOML file"),
+        (lambda p: p.write_bytes(b"\x89HDF\r\n\x1a\n\x00\xff"), "scenario file .*mine.toml is not a text file"),
+    ],
+    ids=["folder", "binary"],
+)
+def test_a_scenario_path_that_is_no_text_file_is_refused_by_name(tmp_path, make, message):
+    """A folder was '[Errno 21] Is a directory', a netCDF file given as a trials grid 'utf-8 codec can't decode byte 0x89'."""
+    path = tmp_path / "mine.toml"
+    make(path)
+    with pytest.raises(ValueError, match=message):
+        load_scenario(path)
