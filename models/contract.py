@@ -125,12 +125,23 @@ class ArmModel(NamedTuple):
         Raises
         ------
         ValueError
-            For a hyperparameter the model does not have.
+            For a hyperparameter the model does not have, or a value that is not a finite number where the
+            model's default is a number (``pool_scale=abc`` was NumPy's "could not convert string to float").
         """
         unknown = set(hyperparameters) - set(self.hyperparameters)
         if unknown:
             known = ", ".join(self.hyperparameters) or "none"
             raise ValueError(f"model {self.name!r} has no hyperparameter {', '.join(sorted(unknown))}; it has: {known}")
+        for key, value in hyperparameters.items():
+            default = self.hyperparameters[key]
+            if isinstance(default, bool) or not isinstance(default, int | float) or isinstance(value, jax.core.Tracer):
+                continue
+            try:
+                finite = not isinstance(value, bool | str) and bool(np.all(np.isfinite(np.asarray(value, dtype=float))))
+            except (TypeError, ValueError):
+                finite = False
+            if not finite:
+                raise ValueError(f"model {self.name!r}: hyperparameter {key} must be a finite number, got {value!r}")
         kwargs = {**self.hyperparameters, **hyperparameters, "n_outcomes": int(n_outcomes)}
         if self.pooled:
             if n_arms is None:

@@ -1,5 +1,7 @@
 """Any NumPyro arm model: the contract, conformance of every (model x back-end), the Dirichlet oracle, pooling."""
 
+import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -75,6 +77,16 @@ def test_a_new_model_registers_and_runs():
     assert isinstance(ab.beliefs(state), LatentBelief)
     with pytest.raises(ValueError, match="no hyperparameter prior_scale"):
         arm_beliefs("laplace-batch", n_arms=2, n_features=2, n_labels=3, capacity=4, model=model, model_options={"prior_scale": 2.0})
+
+
+@pytest.mark.parametrize("value", ["abc", float("nan"), float("inf"), True, None, [1.0, "x"]])
+def test_a_numeric_hyperparameter_must_be_a_finite_number(value):
+    """``--model-option pool_scale=abc`` reached the program and failed there ("could not convert string to float")."""
+    from models import get_model
+
+    with pytest.raises(ValueError, match=f"hyperparameter pool_scale must be a finite number, got {re.escape(repr(value))}"):
+        get_model("hierarchical_softmax").bind(3, 2, pool_scale=value)
+    get_model("hierarchical_softmax").bind(3, 2, pool_scale=2)  # an integer is a number
 
 
 def _no_mask(contexts, outcomes=None, *, n_outcomes, scale=1.0, mask=None):
