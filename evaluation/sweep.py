@@ -59,7 +59,8 @@ def load_spec(path) -> dict:
     ------
     ValueError
         For a missing file, an empty grid, an empty value list, an unknown
-        parameter, or a hyperparameter that the cell's policy does not have.
+        parameter, a hyperparameter that the cell's policy does not have,
+        ``retries`` that is not an integer >= 0, or two cells that are one run.
     """
     from evaluation.scenarios import read_toml
 
@@ -73,15 +74,22 @@ def load_spec(path) -> dict:
         blocks = [blocks]
     if not blocks or not any(blocks):
         raise ValueError(f"{path}: the grid is empty; add a [[grid]] block of lists")
+    from inference.validation import check_count
+
     spec = {
         "name": str(raw.get("name", path.stem)),
-        "retries": int(raw.get("retries", 2)),
+        "retries": check_count(raw.get("retries", 2), f"{path}: retries", minimum=0),  # -1 ran no cell and said so nowhere
         "base": dict(raw.get("base", {})),
         "grid": [dict(b) for b in blocks],
     }
+    first_of = {}  # a cell's configuration -> its number: a repeated value ran one file and counted it twice
     for i, cell in enumerate(expand(spec)):
         swept = ", ".join(f"{k}={cell[k]!r}" for k in cell["_swept"])
         check_cell(cell, where=f"{path}: cell {i + 1} ({swept})")
+        config = json.dumps(cell_config(cell), sort_keys=True, default=str)
+        if config in first_of:
+            raise ValueError(f"{path}: cell {i + 1} ({swept}) is cell {first_of[config]}'s run again; list each value once")
+        first_of[config] = i + 1
     return spec
 
 

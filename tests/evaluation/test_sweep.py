@@ -140,6 +140,11 @@ def test_a_failing_cell_is_recorded_and_the_others_finish(tmp_path):
         (lambda t: t.replace("epsilon = [0.1, 0.3]", 'backend = ["laplace", "foo"]'), "cell 2 .*unknown back-end 'foo'"),
         (lambda t: t.replace("epsilon = [0.1, 0.3]", "n_runs = [0]"), "n_runs must be a positive integer"),
         (lambda t: t.replace("epsilon = [0.1, 0.3]", 'instance = ["nowhere.nc"]'), "no such instance file: nowhere.nc"),
+        # a repeated value wrote one file and counted two cells; retries = -1 ran no cell and reported nothing
+        (lambda t: t.replace("epsilon = [0.1, 0.3]", "epsilon = [0.1, 0.3, 0.1]"), "cell 3 .*epsilon=0.1.* is cell 1's run again"),
+        (lambda t: t + '[[grid]]\nscenario = ["dynamic"]\npolicy = ["egreedy"]\nepsilon = [0.3]\n', "cell 5 .* is cell 4's run again"),
+        (lambda t: t.replace("retries = 1", "retries = -1"), "retries must be an integer >= 0, got -1"),
+        (lambda t: t.replace("retries = 1", "retries = 1.5"), "retries must be an integer >= 0, got 1.5"),
     ],
 )
 def test_bad_specs_are_refused(tmp_path, edit, message):
