@@ -1,5 +1,7 @@
 """``aif-cmab log``: convert a CSV log into a decision log, or summarise one."""
 
+from evaluation.cli.common import comma_names
+
 
 def add_parser(sub) -> None:
     """Add the ``log`` command to the subparsers ``sub``."""
@@ -42,7 +44,9 @@ def handle(args) -> int:
     check_output_path(args.out, what="--out")
     if not 0.0 < args.p_target < 1.0:
         raise ValueError(f"--p-target must be in (0, 1), got {args.p_target}")
-    labels = [s.strip() for s in args.labels.split(",") if s.strip()]
+    labels = list(comma_names(args.labels, "--labels"))
+    if len(labels) < 2:
+        raise ValueError(f"--labels names {len(labels)} label(s); a log needs the model's labels, at least two")
     ds = log_from_csv(args.csv, labels=labels, target=args.target, p_target=args.p_target, behaviour=args.behaviour)
     path = write_log(ds, args.out)
     print(f"wrote {path}: {ds.sizes['run']} runs x {ds.sizes['step']} steps, {ds.sizes['arm']} sites, {ds.sizes['feature']} features")

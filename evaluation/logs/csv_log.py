@@ -62,7 +62,8 @@ def _read_table(path):
 
     path = check_input_path(path, what="CSV log")
     try:
-        df = pd.read_csv(path, skipinitialspace=True)
+        # label columns as text: with the empty outcome cells of the sites not chosen, pandas read indices as floats ("1.0")
+        df = pd.read_csv(path, skipinitialspace=True, dtype={"outcome": str, "target": str})
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
         raise ValueError(f"{path} is not a readable CSV ({str(err).splitlines()[0]})") from None
     where = f"{path}"

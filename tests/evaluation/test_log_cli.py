@@ -57,9 +57,25 @@ def test_a_csv_log_converts_and_fits(tmp_path, capsys):
     assert "most preferred label" in capsys.readouterr().out and (fit / "fit.nc").exists()
 
 
+def test_a_csv_log_of_label_indices_converts(tmp_path):
+    """Indices in the outcome column, empty at the sites not chosen (as the format asks): pandas read them as floats,
+    and "1.0" was refused as an unknown label."""
+    from evaluation.logs.csv_log import log_from_csv
+
+    rows = ["step,site,chosen,outcome,target,x0", "0,0,1,1,0,0.5", "0,1,0,,0,0.2", "1,0,0,,1,0.1", "1,1,1,2,1,0.3"]
+    csv = tmp_path / "log.csv"
+    csv.write_text("\n".join(rows) + "\n")
+    log = log_from_csv(csv, labels=["a", "b", "c"])
+    np.testing.assert_array_equal(log["observed"].values, [[1, 2]])
+    np.testing.assert_array_equal(log["choice"].values, [[0, 1]])
+    np.testing.assert_array_equal(log["preference"].values.argmax(-1), [[0, 1]])
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
+        (["log", "convert", "{folder}/none.csv", "--labels", "a", "--out", "{folder}/x.nc"], "--labels names 1 label(s)"),
+        (["log", "convert", "{folder}/none.csv", "--labels", "a,b,a", "--out", "{folder}/x.nc"], "--labels lists a twice"),
         (["fit", "{logs}/aif.nc", "--warmup", "0"], "--warmup must be"),
         (["fit", "{logs}/aif.nc", "--prior-var", "-1"], "--prior-var must be positive"),
         (["fit", "{logs}/aif.nc", "--model", "logistic_arm"], "cannot tell one preference"),
