@@ -21,6 +21,8 @@ exactly one chosen site, its outcome on that row only, and one target per
 step; a missing, repeated or malformed cell is refused by its line.
 """
 
+import csv
+
 import numpy as np
 import pandas as pd
 
@@ -67,6 +69,11 @@ def _read_table(path):
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
         raise ValueError(f"{path} is not a readable CSV ({str(err).splitlines()[0]})") from None
     where = f"{path}"
+    with open(path, newline="", encoding="utf-8", errors="replace") as fh:  # pandas renames a repeated column "x0.1"
+        header = [name.strip() for name in next(csv.reader(fh), [])]
+    repeated = sorted({name for name in header if header.count(name) > 1})
+    if repeated:
+        raise ValueError(f"{where}: column(s) {', '.join(repeated)} appear more than once in the header")
     if df.empty:
         raise ValueError(f"{where}: the CSV has a header but no rows")
     missing = [c for c in REQUIRED if c not in df.columns]

@@ -69,6 +69,9 @@ def test_a_csv_log_of_label_indices_converts(tmp_path):
     np.testing.assert_array_equal(log["observed"].values, [[1, 2]])
     np.testing.assert_array_equal(log["choice"].values, [[0, 1]])
     np.testing.assert_array_equal(log["preference"].values.argmax(-1), [[0, 1]])
+    csv.write_text("step,site,chosen,outcome,x0,x0\n0,0,1,a,0.5,1\n0,1,0,,0.2,1\n")  # pandas took the second x0 as x0.1
+    with pytest.raises(ValueError, match="column\\(s\\) x0 appear more than once in the header"):
+        log_from_csv(csv, labels=["a", "b"], target="a")
 
 
 @pytest.mark.parametrize(
