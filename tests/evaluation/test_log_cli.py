@@ -57,7 +57,7 @@ def test_a_csv_log_converts_and_fits(tmp_path, capsys):
     assert "most preferred label" in capsys.readouterr().out and (fit / "fit.nc").exists()
 
 
-def test_a_csv_log_of_label_indices_converts(tmp_path):
+def test_a_csv_log_of_label_indices_converts_and_a_repeated_column_is_refused(tmp_path):
     """Indices in the outcome column, empty at the sites not chosen (as the format asks): pandas read them as floats,
     and "1.0" was refused as an unknown label."""
     from evaluation.logs.csv_log import log_from_csv
