@@ -6,6 +6,7 @@ only on concrete arrays: inside a traced function the values are unknown.
 
 from __future__ import annotations
 
+import functools
 import sys
 from typing import TYPE_CHECKING
 
@@ -81,6 +82,14 @@ def check_seed(value, name: str = "seed") -> int:
     return int(value)
 
 
+@functools.lru_cache
+def _raw_key_shape(impl: str) -> tuple:
+    """The shape of one raw key of the PRNG implementation ``impl`` (``(2,)`` for threefry), traced once."""
+    import jax
+
+    return jax.eval_shape(lambda: jax.random.key_data(jax.random.key(0))).shape
+
+
 def check_key(key, name: str = "key"):
     """``key`` when it is one JAX PRNG key: a typed key of shape () (``jax.random.key``) or the raw uint32 data of
     one key of the default implementation (``jax.random.PRNGKey``); else a ``ValueError`` naming it.
@@ -94,7 +103,7 @@ def check_key(key, name: str = "key"):
         if key.shape == ():
             return key
     elif isinstance(key, jax.Array | np.ndarray) and key.dtype == np.uint32:
-        if key.shape == jax.eval_shape(lambda: jax.random.key_data(jax.random.key(0))).shape:
+        if key.shape == _raw_key_shape(jax.config.jax_default_prng_impl):
             return key
     shown = f"an array of shape {key.shape} and dtype {key.dtype}" if hasattr(key, "shape") and hasattr(key, "dtype") else repr(key)
     raise ValueError(f"{name} must be one JAX PRNG key (jax.random.key(seed) or jax.random.PRNGKey(seed)), got {shown}")
