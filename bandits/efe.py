@@ -29,7 +29,7 @@ from bandits.preferences import validate_preference
 from inference.belief import LatentBelief, is_draws
 from inference.outcome_integrals import APPROXIMATIONS, OutcomeIntegrals, OutcomeMoments, approximation_options, get_integrals
 from inference.predictive import outcome_moments
-from inference.validation import check_context, is_concrete
+from inference.validation import check_context, check_key, is_concrete
 
 #: The EFE approximations registered when this module was imported (the built-in five); checks read the live
 #: registry, :data:`inference.outcome_integrals.APPROXIMATIONS`, which may have gained entries since.
@@ -150,6 +150,8 @@ def expected_free_energy(
     context = jnp.asarray(context, dtype=dtype)
     if key is None and integrals.needs_key and not is_draws(belief):
         raise ValueError(f"method {method!r} draws samples: pass a PRNG key")
+    if key is not None:
+        key = check_key(key)
     if not batched:
         return arm_efe(integrals, key, belief, context, log_pref)
     return all_arms_efe(integrals, key, belief, context, log_pref)

@@ -127,6 +127,7 @@ def test_vectorises_over_arms(rng):
         ({"method": "sigma-points"}, "unknown EFE approximation"),
         ({"method": "mc"}, "PRNG key"),
         ({"method": "mc", "key": jax.random.PRNGKey(0), "n_samples": 0}, "n_samples"),
+        ({"method": "mc", "key": 0}, "key must be one JAX PRNG key"),  # was JAX's "invalid PRNG key data"
         ({"preference": np.array([0.5, 0.5, 0.1, 0.1, 0.1])}, "sum to 1"),
         ({"preference": np.array([0.5, 0.5, 0.0, 0.0, 0.0])}, "positive"),
         ({"preference": np.array([np.nan, 0.5, 0.5, 0.0, 0.0])}, "finite"),
