@@ -82,6 +82,19 @@ def check_seed(value, name: str = "seed") -> int:
     return int(value)
 
 
+def check_counts(what: str, **counts) -> None:
+    """Refuse options that must be integers >= 1 (a bool, ``2.5`` and ``0`` included), in one line naming them all.
+
+    ``check_counts("smc", num_particles=128, num_moves=True)`` raises
+    "smc: num_particles and num_moves must be positive integers, got 128, True".
+    """
+    if any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1 for v in counts.values()):
+        names = list(counts)
+        listed = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+        kind = "a positive integer" if len(names) == 1 else "positive integers"
+        raise ValueError(f"{what}: {listed} must be {kind}, got {', '.join(repr(v) for v in counts.values())}")
+
+
 @functools.lru_cache
 def _raw_key_shape(impl: str) -> tuple:
     """The shape of one raw key of the PRNG implementation ``impl`` (``(2,)`` for threefry), traced once."""

@@ -26,6 +26,8 @@ of a doubling ladder that makes it positive definite (a modified Cholesky,
 covariance is the plain inverse Hessian there.
 """
 
+import math
+import numbers
 from typing import NamedTuple
 
 import jax
@@ -37,6 +39,7 @@ from inference.backends.base import Backend, history_sizes
 from inference.belief import GaussianBelief
 from inference.history import History, append, empty_history
 from inference.model_density import FlatModel
+from inference.validation import check_counts
 from models.layout import augment
 
 _STEPS = 0.5 ** jnp.arange(12.0)
@@ -193,8 +196,9 @@ def batch_laplace(spec, *, tol: float | None = None, max_iter: int = 50) -> Back
         For a spec without a history (:func:`~inference.backends.base.history_sizes`) or ``max_iter < 1``.
     """
     flat, capacity, n_features = history_sizes(spec, "laplace-batch")
-    if int(max_iter) < 1:
-        raise ValueError(f"max_iter must be positive, got {max_iter}")
+    check_counts("laplace-batch", max_iter=max_iter)
+    if tol is not None and (isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not 0 < tol < math.inf):
+        raise ValueError(f"laplace-batch: tol must be positive and finite, got {tol!r}")  # tol <= 0 never stops before max_iter
 
     def init(key, prior: GaussianBelief) -> BatchLaplaceState:
         del key

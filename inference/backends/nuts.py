@@ -38,6 +38,7 @@ from inference.backends.batch_laplace import modified_cholesky
 from inference.belief import GaussianBelief, SampleBelief
 from inference.coordinates import coordinates
 from inference.history import History, append, empty_history
+from inference.validation import check_counts
 
 
 class NutsState(NamedTuple):
@@ -158,10 +159,7 @@ def nuts(
         without the softmax layout and the paper's prior.
     """
     flat, capacity, n_features = history_sizes(spec, "nuts")
-    if min(num_warmup, num_samples, max_tree_depth) < 1:
-        raise ValueError(
-            f"nuts: num_warmup, num_samples and max_tree_depth must be positive, got {num_warmup}, {num_samples}, {max_tree_depth}"
-        )
+    check_counts("nuts", num_warmup=num_warmup, num_samples=num_samples, max_tree_depth=max_tree_depth)
     if not isinstance(dense_metric, bool):
         raise ValueError(f"nuts: dense_metric must be true or false, got {dense_metric!r}")
     coords = coordinates(spec, contrast, "nuts")

@@ -70,6 +70,7 @@ from inference.backends.batch_laplace import modified_cholesky
 from inference.belief import GaussianBelief, SampleBelief
 from inference.coordinates import coordinates
 from inference.history import History, append, empty_history
+from inference.validation import check_counts
 
 #: The moves' metrics (:func:`smc`'s ``metric``).
 METRICS = ("hessian", "particles")
@@ -111,10 +112,7 @@ def systematic_resample(key: Array, log_weights: Array, n: int) -> Array:
 
 def _check_options(num_particles, num_moves, num_leapfrog, ess_threshold, target_accept_prob, initial_step_size, step_jitter):
     """Refuse counts below 1 and fractions outside their ranges (:func:`smc`'s Raises), before any tracing."""
-    if min(num_particles, num_moves, num_leapfrog) < 1:
-        raise ValueError(
-            f"smc: num_particles, num_moves and num_leapfrog must be positive, got {num_particles}, {num_moves}, {num_leapfrog}"
-        )
+    check_counts("smc", num_particles=num_particles, num_moves=num_moves, num_leapfrog=num_leapfrog)
     if not 0.0 < ess_threshold <= 1.0 or not 0.0 < target_accept_prob < 1.0 or not initial_step_size > 0.0 or not 0.0 <= step_jitter < 1.0:
         raise ValueError(
             "smc: need 0 < ess_threshold <= 1, 0 < target_accept_prob < 1, initial_step_size > 0 and 0 <= step_jitter < 1, "

@@ -8,6 +8,8 @@ Frobenius norms; KL is ``KL(N_ref || N_approx)`` between Gaussians.
 
 # NumPyro before ArviZ: importing arviz first leaves a lazy stand-in for numpyro in sys.modules, and the
 # submodule attributes set while it loads are lost (numpyro.infer.initialization, which from_numpyro reads).
+import re
+
 import numpyro.infer  # noqa: F401
 
 # isort: split
@@ -276,6 +278,25 @@ def test_bad_backend_input_is_a_clear_error():
         get_backend("laplace", num_samples=3)
     with pytest.raises(ValueError, match="model 'dirichlet_arm' has no online update"):
         get_backend("laplace", model="dirichlet_arm")
+
+
+@pytest.mark.parametrize(
+    "backend, options, message",
+    [  # each was accepted: True became one particle, 2.5 a length, tol <= 0 a Newton loop that never stops early
+        ("smc", {"num_particles": True}, "smc: num_particles, num_moves and num_leapfrog must be positive integers, got True"),
+        ("smc", {"num_leapfrog": 2.0}, "must be positive integers, got 128, 1, 2.0"),
+        ("vi", {"num_steps": 2.5}, "vi: num_steps, num_particles and rank must be positive integers, got 2.5"),
+        ("vi", {"learning_rate": float("inf")}, "vi: learning_rate must be positive and finite, got inf"),
+        ("vi", {"learning_rate": -0.1}, "vi: learning_rate must be positive and finite"),
+        ("nuts", {"num_samples": -1}, "nuts: num_warmup, num_samples and max_tree_depth must be positive integers, got 50, -1, 5"),
+        ("nuts", {"max_tree_depth": 5.0}, "must be positive integers, got 50, 100, 5.0"),
+        ("laplace-batch", {"tol": -1.0}, "laplace-batch: tol must be positive and finite, got -1.0"),
+        ("laplace-batch", {"max_iter": 0}, "laplace-batch: max_iter must be a positive integer, got 0"),
+    ],
+)
+def test_counts_and_rates_of_the_batch_back_ends_are_checked_by_name(backend, options, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        get_backend(backend, **SIZES, **options)
 
 
 @pytest.mark.slow
