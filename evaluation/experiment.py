@@ -34,7 +34,7 @@ class Experiment(NamedTuple):
 def resolve_experiment(
     scenario: str | Scenario = "stationary",
     *,
-    policies: str | dict | None = None,
+    policies: str | list | dict | None = None,
     n_runs: int | None = None,
     n_steps: int | None = None,
     mode: str | None = None,
@@ -58,8 +58,8 @@ def resolve_experiment(
     scenario : str or Scenario
         A name (``"stationary"``, ``"dynamic"``, or one in ``$AIF_CMAB_SCENARIOS``),
         a path to a TOML file, or a :class:`~evaluation.scenarios.Scenario`.
-    policies : str or dict, optional
-        Comma-separated names (the scenario's labels, such as ``egreedy (running)``,
+    policies : str, list of str or dict, optional
+        Comma-separated names or a list of them (the scenario's labels, such as ``egreedy (running)``,
         with its hyperparameters, or any registered policy) or ``name -> policy``.
         Default: the scenario's policies.
     n_runs, n_steps : int, optional
@@ -101,10 +101,14 @@ def resolve_experiment(
         model_options = dict(model_options or {})  # the scenario's model options are for its own model
     else:
         model_options = {**spec.model_options, **(model_options or {})}
+    if isinstance(policies, list | tuple) and all(isinstance(p, str) for p in policies):
+        policies = ",".join(policies)  # ["aif", "ts"] means what "aif,ts" does (it was "'list' object has no attribute 'items'")
     if policies is None:
         policies = spec.make_policies()
     elif isinstance(policies, str):
         policies = spec.make_policies(parse_policies(policies, extra=spec.policies))
+    elif not isinstance(policies, dict):
+        raise ValueError(f"policies must be names (a comma-separated string or a list of them) or a dict name -> policy, got {policies!r}")
     if not policies:
         raise ValueError("no policy given")
     if efe is not None:

@@ -129,3 +129,17 @@ def test_a_scenario_path_that_is_no_text_file_is_refused_by_name(tmp_path, make,
     make(path)
     with pytest.raises(ValueError, match=message):
         load_scenario(path)
+
+
+def test_policies_as_a_list_of_names_mean_the_comma_separated_string():
+    """A list was "'list' object has no attribute 'items'"; anything else that is not names or a dict is refused by name."""
+    from bandits.instance import synthetic_instance
+    from evaluation.experiment import resolve_experiment
+
+    instance = synthetic_instance(0, n_arms=3, n_features=2, n_outcomes=4, n_pixels=20, present=(1, 2))
+    as_list = resolve_experiment("stationary", policies=["aif", "ts"], instance=instance, n_runs=2)
+    as_text = resolve_experiment("stationary", policies="aif,ts", instance=instance, n_runs=2)
+    assert list(as_list.policies) == list(as_text.policies) == ["aif", "ts"]
+    assert as_list.policies == as_text.policies
+    with pytest.raises(ValueError, match="policies must be names .* or a dict name -> policy, got 3"):
+        resolve_experiment("stationary", policies=3, instance=instance)
