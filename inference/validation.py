@@ -7,6 +7,8 @@ only on concrete arrays: inside a traced function the values are unknown.
 from __future__ import annotations
 
 import functools
+import math
+import numbers
 import sys
 from typing import TYPE_CHECKING
 
@@ -34,6 +36,19 @@ def check_context(context: Array, n_features: int, *, name: str = "context", bat
         raise ValueError(f"{name} must have shape {expected} (C = {n_features} features), got {shape}")
     if is_concrete(context) and not np.all(np.isfinite(np.asarray(context))):
         raise ValueError(f"{name} contains NaN or infinite values")
+
+
+def repeated(values) -> list:
+    """The values that occur more than once in ``values``, each once, in the order they first appear."""
+    values = list(values)
+    return [v for i, v in enumerate(values) if values.count(v) > 1 and values.index(v) == i]
+
+
+def check_positive_real(value, name: str) -> float:
+    """``value`` as a float when it is a real number (not a bool), positive and finite; else a ``ValueError`` naming it."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 < value < math.inf:
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return float(value)
 
 
 def check_count(value, name: str, *, minimum: int = 1) -> int:

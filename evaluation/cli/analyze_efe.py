@@ -164,7 +164,11 @@ def _sizes(args) -> dict:
         from evaluation.approximation_study.gamma_grid import check_gamma_grid
 
         check_gamma_grid(sizes["gamma_grid"])
-    comma_names(",".join(map(str, sizes["state_steps"])), "--state-steps")  # checked as integers: 5 and 05 are one step
+    from inference.validation import repeated  # imports NumPy: not at the CLI's parse time
+
+    twice = repeated(sizes["state_steps"])  # checked as integers: 5 and 05 are one step
+    if twice:
+        raise ValueError(f"--state-steps lists {', '.join(map(str, twice))} twice; each is taken once")
     if not sizes["state_steps"] or min(sizes["state_steps"]) < 1:
         raise ValueError(f"--state-steps must be steps >= 1 (a state after at least one decision), got {args.state_steps!r}")
     return sizes

@@ -7,10 +7,12 @@ def comma_names(text, flag: str | None = None) -> tuple:
     With ``flag``, a name given twice is refused: each name is compared (or timed) once, and a repeat
     used to be run twice and then fail where the results met.
     """
+    from inference.validation import repeated  # imports no JAX
+
     names = tuple(s.strip() for s in (text or "").split(",") if s.strip())
-    repeated = sorted({n for n in names if names.count(n) > 1})
-    if flag is not None and repeated:
-        raise ValueError(f"{flag} lists {', '.join(repeated)} twice; each is taken once")
+    twice = repeated(names)
+    if flag is not None and twice:
+        raise ValueError(f"{flag} lists {', '.join(twice)} twice; each is taken once")
     return names
 
 

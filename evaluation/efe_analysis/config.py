@@ -7,7 +7,7 @@ import numpy as np
 from bandits.efe import METHODS
 from inference.backends import check_backend
 from inference.outcome_integrals import get_integrals
-from inference.validation import check_count
+from inference.validation import check_count, repeated
 from models import check_model_options, get_model
 
 #: Draws of a Gaussian belief of a model other than the softmax arm (as :func:`inference.arms.arm_beliefs`).
@@ -79,9 +79,9 @@ class AnalysisConfig:
             raise ValueError(f"gamma must be finite and > 0, got {self.gamma}")
         object.__setattr__(self, "gamma_grid", check_gamma_grid(self.gamma_grid))
         for label, values in (("back-end", self.backends), ("approximation", self.approximations), ("state step", self.state_steps)):
-            repeated = sorted({str(v) for v in values if list(values).count(v) > 1})
-            if repeated:
-                raise ValueError(f"{label} listed twice: {', '.join(repeated)} (each is compared once)")
+            twice = repeated(values)
+            if twice:
+                raise ValueError(f"{label} listed twice: {', '.join(map(str, twice))} (each is compared once)")
         for name in self.backends:
             check_backend(name)
         model = get_model(self.model)

@@ -28,6 +28,7 @@ import pandas as pd
 
 from bandits.decision_log import make_log
 from bandits.preferences import target_preference
+from inference.validation import repeated
 
 REQUIRED = ("step", "site", "chosen", "outcome")
 
@@ -71,9 +72,9 @@ def _read_table(path):
     where = f"{path}"
     with open(path, newline="", encoding="utf-8", errors="replace") as fh:  # pandas renames a repeated column "x0.1"
         header = [name.strip() for name in next(csv.reader(fh), [])]
-    repeated = sorted({name for name in header if header.count(name) > 1})
-    if repeated:
-        raise ValueError(f"{where}: column(s) {', '.join(repeated)} appear more than once in the header")
+    twice = repeated(header)
+    if twice:
+        raise ValueError(f"{where}: column(s) {', '.join(twice)} appear more than once in the header")
     if df.empty:
         raise ValueError(f"{where}: the CSV has a header but no rows")
     missing = [c for c in REQUIRED if c not in df.columns]

@@ -26,8 +26,6 @@ of a doubling ladder that makes it positive definite (a modified Cholesky,
 covariance is the plain inverse Hessian there.
 """
 
-import math
-import numbers
 from typing import NamedTuple
 
 import jax
@@ -39,7 +37,7 @@ from inference.backends.base import Backend, history_sizes
 from inference.belief import GaussianBelief
 from inference.history import History, append, empty_history
 from inference.model_density import FlatModel
-from inference.validation import check_counts
+from inference.validation import check_counts, check_positive_real
 from models.layout import augment
 
 _STEPS = 0.5 ** jnp.arange(12.0)
@@ -197,8 +195,8 @@ def batch_laplace(spec, *, tol: float | None = None, max_iter: int = 50) -> Back
     """
     flat, capacity, n_features = history_sizes(spec, "laplace-batch")
     check_counts("laplace-batch", max_iter=max_iter)
-    if tol is not None and (isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not 0 < tol < math.inf):
-        raise ValueError(f"laplace-batch: tol must be positive and finite, got {tol!r}")  # tol <= 0 never stops before max_iter
+    if tol is not None:
+        check_positive_real(tol, "laplace-batch: tol")  # a tol <= 0 never stops the Newton loop before max_iter
 
     def init(key, prior: GaussianBelief) -> BatchLaplaceState:
         del key

@@ -37,8 +37,6 @@ The belief is the guide's Gaussian. The guide is created inside the traced
 update, as NumPyro autoguides cache the values they are traced with.
 """
 
-import math
-import numbers
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -59,7 +57,7 @@ from inference.backends.batch_laplace import newton_map
 from inference.belief import GaussianBelief
 from inference.coordinates import Coordinates, coordinates
 from inference.history import History, append, empty_history
-from inference.validation import check_counts
+from inference.validation import check_counts, check_positive_real
 
 GUIDES = ("multivariate", "normal", "lowrank")
 #: Where each update's fit starts (:func:`svi`'s ``start``).
@@ -251,8 +249,7 @@ def svi(
     if guide not in GUIDES:
         raise ValueError(f"unknown guide {guide!r}; choose one of {', '.join(GUIDES)}")
     check_counts("vi", num_steps=num_steps, num_particles=num_particles, rank=rank)
-    if isinstance(learning_rate, bool) or not isinstance(learning_rate, numbers.Real) or not 0 < learning_rate < math.inf:
-        raise ValueError(f"vi: learning_rate must be positive and finite, got {learning_rate!r}")
+    check_positive_real(learning_rate, "vi: learning_rate")
     if scale_learning_rate is not None and not scale_learning_rate >= 0:
         raise ValueError(f"vi: scale_learning_rate must be >= 0 (0 holds the scales), got {scale_learning_rate}")
     if start == "previous" and scale_learning_rate == 0:
