@@ -362,6 +362,7 @@ def conditions_rows(paths, select=None, reference: tuple | None = None, start=".
         rows.append(
             [
                 f"[{path.parent.name}]({rel})",
+                str(cond["states"]),
                 cond["prior"],
                 f"{cond['gamma']:g}" + (f" (grid {', '.join(f'{x:g}' for x in cond['gamma_grid'])})" if cond["gamma_grid"] else ""),
                 f"{cond['horizon']} x {cond['regret_runs']}",
@@ -398,6 +399,7 @@ def write_conditions(paths, out, select=None, reference: tuple | None = None, fi
                 rows,
                 [
                     "analysis",
+                    "states",
                     "prior",
                     "gamma",
                     "horizon x runs",

@@ -282,6 +282,7 @@ def test_study_end_to_end_from_the_command_line(tmp_path, capsys):
     assert main(["report", "--analysis", str(out), str(second)]) == 0
     combined = (tmp_path / "study" / "ANALYSIS.md").read_text()
     assert "[a](a/ANALYSIS.md)" in combined and "[b](b/ANALYSIS.md)" in combined
+    assert f"| [a](a/ANALYSIS.md) | {ds.sizes['state']} | " in combined  # the size of each condition, beside it
 
     results = tmp_path / "results"
     results.mkdir()
