@@ -9,8 +9,11 @@
 #            execute nothing). make docs-serve serves it on http://127.0.0.1:8000
 # make analysis  the approximation study (results/study/): analyze-efe at the paper's gamma with every pair, then the
 #            paper's and the reference's back-ends with a gamma grid, at another prior scale and at another horizon,
-#            and results/study/ANALYSIS.md across the four (default sizes: 43 minutes on 2 cores, measured; FULL=1 at
-#            the paper's size: many hours). Each step keeps checkpoints, so an interrupted run resumes.
+#            and results/study/ANALYSIS.md across the four (default sizes: 43 minutes on 2 cores, measured with a
+#            checkpoint folder per step; FULL=1 at the paper's size: many hours). The steps share one checkpoint
+#            folder, so an interrupted run resumes and a step reuses what an earlier one computed under the same key
+#            (the gamma grid's six regret runs at gamma 30 and the horizon's states: by their measured seconds about
+#            3 of the 43 minutes, and about 80 minutes at FULL=1).
 # make study-data  those analyses without their reference draws into docs/study_data/ (the docs' study pages)
 # make lock  refresh constraints.txt, the tested versions CI installs (make test CONSTRAINTS=constraints.txt)
 #
@@ -59,11 +62,14 @@ STUDY   ?= $(RESULTS)/study
 STUDY_SIZE := $(if $(FULL),--full,)
 STUDY_PAIRS := --backends laplace,nuts --approximations laplace,mc,unscented
 OTHER_HORIZON ?= $(if $(FULL),60,80)
+# One checkpoint folder for the four: the gamma grid's analysis reuses the paper analysis' regret at gamma 30, the
+# other horizon's reuses the gamma grid's states (evaluation/analysis_checkpoint.py).
+STUDY_CHECKPOINT := --checkpoint $(STUDY)/checkpoint
 analysis: $(BIN)/.installed
-	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) --out $(STUDY)/paper
-	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_PAIRS) --gammas 10,30,100 --out $(STUDY)/gamma
-	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_PAIRS) --scenario evaluation/approximation_study/dynamic_prior1.toml --out $(STUDY)/prior1
-	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_PAIRS) --regret-steps $(OTHER_HORIZON) --out $(STUDY)/horizon
+	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_CHECKPOINT) --out $(STUDY)/paper
+	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_CHECKPOINT) $(STUDY_PAIRS) --gammas 10,30,100 --out $(STUDY)/gamma
+	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_CHECKPOINT) $(STUDY_PAIRS) --regret-steps $(OTHER_HORIZON) --out $(STUDY)/horizon
+	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_CHECKPOINT) $(STUDY_PAIRS) --scenario evaluation/approximation_study/dynamic_prior1.toml --out $(STUDY)/prior1
 	$(BIN)/aif-cmab report --analysis $(STUDY)/paper $(STUDY)/gamma $(STUDY)/prior1 $(STUDY)/horizon --out $(STUDY)/ANALYSIS.md
 
 # the analyses of make analysis, without the reference draws, into docs/study_data/ (what the docs build reads)

@@ -2,21 +2,28 @@
 
 A checkpoint folder holds two kinds of file:
 
-- ``grid.nc``: the analysis Dataset of stages 1-5 (states, reference,
+- ``grid-<key>.nc``: the analysis Dataset of stages 1-5 (states, reference,
   beliefs, EFE grid, metrics) without the regret, written by
   :func:`evaluation.efe_analysis.write_analysis`;
-- ``regret_<backend>_<approximation>.json``: the final regret of each run,
-  the seconds and the exploration measures of one (back-end, approximation)
-  experiment; ``regret_<backend>_<approximation>_gamma<g>_seed<s>.json`` the
-  same for a run of the gamma grid.
+- ``regret_<backend>_<approximation>-<key>.json``: the final regret of each
+  run, the seconds and the exploration measures of one (back-end,
+  approximation) experiment; ``regret_<backend>_<approximation>_gamma<g>_seed<s>-<key>.json``
+  the same for a run of the gamma grid.
 
 Each file carries a key: the SHA-256 of everything its result depends on
 (the analysis options that stage reads, the instance's arrays, the
 precision, the package versions and the project's own source code, so that
-a changed line of code is never mistaken for a finished result). A file is
-reused only when its key equals the key of the analysis asked for; any other
-file (another configuration, a corrupt or foreign file) is recomputed with a
-warning, never trusted and never a crash.
+a changed line of code is never mistaken for a finished result); its name
+carries the key's first :data:`NAME_DIGITS` hex digits. So analyses of other
+options can share one folder and reuse each other's results exactly where a
+stage depends on nothing they differ in: ``make analysis`` gives its four
+analyses one folder, where the gamma grid's analysis reads the paper
+analysis' regret at gamma 30 and the other horizon's analysis reads the
+gamma grid's states (a stage's key leaves out the options it does not read).
+A file is reused only when the key stored inside it equals the key asked
+for; a corrupt or foreign file under that name is recomputed with a
+warning, never trusted and never a crash. Files of other keys stay (another
+analysis may want them); delete the folder to reclaim the space.
 """
 
 import functools
@@ -34,6 +41,12 @@ PACKAGES = ("bandits", "inference", "models", "evaluation")
 
 #: Options of :class:`~evaluation.efe_analysis.AnalysisConfig` that only the regret stage reads.
 REGRET_FIELDS = ("regret_runs", "regret_steps", "runner_options", "gamma_grid")
+
+#: Why a file under a key's name is not reused when the key inside differs.
+FOREIGN = "the key inside it is not the key of its name (an edited, truncated or foreign file)"
+
+#: Hex digits of a key in a checkpoint's file name (64 bits: two keys of one folder never share a name).
+NAME_DIGITS = 16
 
 #: Options of the analysis that one pair's regret experiment depends on (with that back-end's runner options).
 RUN_FIELDS = ("scenario", "seed", "regret_runs", "regret_steps", "gamma", "n_samples", "model", "model_options")
@@ -102,9 +115,12 @@ class Checkpoint:
         self.read_grid, self.write_grid = read_grid, write_grid
         self.reused = []
 
+    def _grid_path(self, key: str) -> Path:
+        return self.folder / f"grid-{key[:NAME_DIGITS]}.nc"
+
     def load_grid(self, key: str):
-        """The stages 1-5 Dataset stored under ``key``, or None (absent, another key, unreadable: a warning)."""
-        path = self.folder / "grid.nc"
+        """The stages 1-5 Dataset stored under ``key``, or None (absent; unreadable or another key inside: a warning)."""
+        path = self._grid_path(key)
         if not path.exists():
             return None
         try:
@@ -114,7 +130,7 @@ class Checkpoint:
             warnings.warn(f"ignoring checkpoint {path}: {err}", stacklevel=2)
             return None
         if stored != key:
-            warnings.warn(f"ignoring checkpoint {path}: written for other analysis options, instance, versions or code", stacklevel=2)
+            warnings.warn(f"ignoring checkpoint {path}: {FOREIGN}", stacklevel=2)
             return None
         self.reused.append(path.name)
         return ds
@@ -122,10 +138,10 @@ class Checkpoint:
     def save_grid(self, ds, key: str) -> None:
         """Store the stages 1-5 Dataset under ``key`` (``write_grid`` writes atomically)."""
         self.folder.mkdir(parents=True, exist_ok=True)
-        self.write_grid(ds.assign_attrs(checkpoint_key=key), self.folder / "grid.nc")
+        self.write_grid(ds.assign_attrs(checkpoint_key=key), self._grid_path(key))
 
-    def _pair_path(self, backend: str, approximation: str, tag: str = "") -> Path:
-        return self.folder / f"regret_{backend}_{approximation}{tag}.json"
+    def _pair_path(self, backend: str, approximation: str, key: str, tag: str = "") -> Path:
+        return self.folder / f"regret_{backend}_{approximation}{tag}-{key[:NAME_DIGITS]}.json"
 
     def load_regret(self, backend: str, approximation: str, key: str, n_runs: int, fields=("seconds",), tag: str = ""):
         """The record of a pair stored under ``key`` (``final_regret`` (n_runs,) and ``fields``), or None.
@@ -134,7 +150,7 @@ class Checkpoint:
         another key, or without one of ``fields`` (an older checkpoint).
         ``tag`` names a run other than the analysis' own (a gamma grid's).
         """
-        path = self._pair_path(backend, approximation, tag)
+        path = self._pair_path(backend, approximation, key, tag)
         if not path.exists():
             return None
         try:
@@ -150,7 +166,7 @@ class Checkpoint:
             )
             return None
         if stored != key or record["final_regret"].shape != (n_runs,):
-            warnings.warn(f"ignoring checkpoint {path}: written for other analysis options, instance, versions or code", stacklevel=2)
+            warnings.warn(f"ignoring checkpoint {path}: {FOREIGN}", stacklevel=2)
             return None
         self.reused.append(path.name)
         return record
@@ -162,4 +178,4 @@ class Checkpoint:
         self.folder.mkdir(parents=True, exist_ok=True)
         payload = {"key": key, "backend": backend, "approximation": approximation}
         values = {k: (float(v) if np.ndim(v) == 0 else np.asarray(v, float).tolist()) for k, v in record.items()}
-        write_json(self._pair_path(backend, approximation, tag), {**payload, **values})
+        write_json(self._pair_path(backend, approximation, key, tag), {**payload, **values})

@@ -94,7 +94,8 @@ def _add_preset_and_checkpoint_arguments(efe) -> None:
         "--checkpoint",
         default=None,
         help="folder of the checkpoints (default: OUT/checkpoint): the states' EFE grid and each pair's regret are kept "
-        "there as they are computed, and reused by a later run with the same options, instance, versions and code",
+        "there as they are computed, and reused by a later run with the same options, instance, versions and code; "
+        "analyses of other options may share a folder, each reusing the stages that do not read what they differ in",
     )
     efe.add_argument("--no-checkpoint", action="store_true", help="neither read nor write checkpoints")
     efe.add_argument("--quiet", action="store_true", help="no progress bar")

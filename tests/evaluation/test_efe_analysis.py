@@ -56,13 +56,16 @@ def test_dataset_dims_and_reference_convergence(analysis):
 def test_regret_of_a_pair_is_its_experiment_and_resumes_from_its_checkpoint(small, tmp_path):
     """A pair's regret is run_scenario's final cumulative regret; a second analysis reads every stage back from the checkpoint.
 
-    A corrupt pair file and a grid of other options are recomputed with a
-    warning, to the same numbers.
+    A corrupt pair file, and a file whose key inside is not the key of its
+    name, are recomputed with a warning, to the same numbers; analyses of
+    other options share the folder, each reusing the stages that do not
+    read the options they differ in.
     """
     import dataclasses
     import json
     import warnings
 
+    from evaluation.analysis_checkpoint import NAME_DIGITS, grid_key, regret_key
     from evaluation.experiment import run_scenario
 
     config = AnalysisConfig(
@@ -88,13 +91,19 @@ def test_regret_of_a_pair_is_its_experiment_and_resumes_from_its_checkpoint(smal
     )
     np.testing.assert_allclose(ds["final_regret"].values[0, 0], direct["cumulative_regret"].isel(step=-1).sel(policy="aif").values)
     assert json.loads(ds.attrs["reused_checkpoints"]) == []
-    pairs = ["regret_laplace-batch_unscented.json", "regret_laplace-batch_laplace.json"]
-    assert sorted(p.name for p in folder.iterdir()) == sorted(["grid.nc", *pairs])
+
+    def names(cfg):  # the files of cfg's stages: the first NAME_DIGITS hex digits of each key in the name
+        grid = f"grid-{grid_key(cfg, small, 'float64')[:NAME_DIGITS]}.nc"
+        keys = {a: regret_key(cfg, small, "float64", "laplace-batch", a)[:NAME_DIGITS] for a in cfg.approximations}
+        return grid, [f"regret_laplace-batch_{a}-{keys[a]}.json" for a in cfg.approximations]
+
+    grid, pairs = names(config)
+    assert sorted(p.name for p in folder.iterdir()) == sorted([grid, *pairs])
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # a matching checkpoint is read back without a warning
         again = analyze_efe(small, config, progress=False, checkpoint=folder)
-    assert json.loads(again.attrs["reused_checkpoints"]) == ["grid.nc", *pairs]
+    assert json.loads(again.attrs["reused_checkpoints"]) == [grid, *pairs]
     for name in ("G", "G_ref", "relative_error", "action_kl", "final_regret", "history_context"):
         np.testing.assert_array_equal(again[name].values, ds[name].values)
 
@@ -102,13 +111,25 @@ def test_regret_of_a_pair_is_its_experiment_and_resumes_from_its_checkpoint(smal
     with pytest.warns(UserWarning, match="not a regret checkpoint"):
         mended = analyze_efe(small, config, progress=False, checkpoint=folder)
     np.testing.assert_allclose(mended["final_regret"].values, ds["final_regret"].values, rtol=1e-12)
-    assert json.loads(mended.attrs["reused_checkpoints"]) == ["grid.nc", pairs[0]]
+    assert json.loads(mended.attrs["reused_checkpoints"]) == [grid, pairs[0]]
 
-    other = dataclasses.replace(config, keep_draws=5)  # another grid (same shapes: no compilation); the pairs match
-    with pytest.warns(UserWarning, match="other analysis options"):
+    (folder / pairs[1]).write_bytes((folder / pairs[0]).read_bytes())  # another pair's result under this pair's name
+    with pytest.warns(UserWarning, match="not the key of its name"):
+        mended = analyze_efe(small, config, progress=False, checkpoint=folder)
+    np.testing.assert_allclose(mended["final_regret"].values, ds["final_regret"].values, rtol=1e-12)
+
+    other = dataclasses.replace(config, keep_draws=5)  # another grid (same shapes: no compilation); the same pairs
+    longer = dataclasses.replace(config, regret_steps=6)  # the same grid; other pairs
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message="ignoring checkpoint")  # another analysis in the same folder is no fault
         fresh = analyze_efe(small, other, progress=False, checkpoint=folder)
-    assert json.loads(fresh.attrs["reused_checkpoints"]) == pairs
-    np.testing.assert_array_equal(fresh["final_regret"].values, ds["final_regret"].values)
+        assert json.loads(fresh.attrs["reused_checkpoints"]) == pairs
+        np.testing.assert_array_equal(fresh["final_regret"].values, ds["final_regret"].values)
+        horizon = analyze_efe(small, longer, progress=False, checkpoint=folder)
+        assert json.loads(horizon.attrs["reused_checkpoints"]) == [grid]
+    assert names(longer)[0] == grid and not set(names(longer)[1]) & set(pairs)
+    assert sorted(p.name for p in folder.iterdir()) == sorted({grid, names(other)[0], *pairs, *names(longer)[1]})
+    np.testing.assert_array_equal(horizon["G"].values, ds["G"].values)
 
 
 def test_paired_regret_difference_by_hand():
