@@ -14,7 +14,8 @@
 #            folder, so an interrupted run resumes and a step reuses what an earlier one computed under the same key
 #            (the gamma grid's six regret runs at gamma 30 and the horizon's states: by their measured seconds about
 #            3 of the 43 minutes, and about 80 minutes at FULL=1).
-# make study-data  those analyses without their reference draws into docs/study_data/ (the docs' study pages)
+# make study-data  those analyses without their reference draws into docs/study_data/ (the docs' study pages;
+#            CONDITIONS=paper,gamma copies only those, the others stay)
 # make lock  refresh constraints.txt, the tested versions CI installs (make test CONSTRAINTS=constraints.txt)
 #
 # A Python >= 3.12 is needed (ArviZ 1.x and a current jax need it). The first one
@@ -74,7 +75,7 @@ analysis: $(BIN)/.installed
 
 # the analyses of make analysis, without the reference draws, into docs/study_data/ (what the docs build reads)
 study-data: $(BIN)/.installed
-	$(BIN)/python -m evaluation.approximation_study.docs_data $(STUDY) docs/study_data
+	$(BIN)/python -m evaluation.approximation_study.docs_data $(STUDY) docs/study_data $(if $(CONDITIONS),--conditions $(CONDITIONS))
 
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest -n 2 --dist loadscope --no-loadscope-reorder

@@ -102,8 +102,8 @@ def _build_study(app):
     """The approximation study's pages, written from analysis files at each build (never typed in).
 
     From ``results/study/<condition>/efe_analysis.nc`` (``make analysis``) when they all exist, else from the
-    analyses committed in ``docs/study_data/<condition>.nc`` (written by ``make analysis`` at the default sizes,
-    the reference draws left out).
+    analyses committed in ``docs/study_data/<condition>.nc`` (``make study-data``: the analyses without their
+    reference draws; each page and the table across them state the size of each).
     """
     from evaluation.approximation_study.study_report import CONDITIONS, write_study_pages
 

@@ -25,15 +25,32 @@ def strip_for_docs(analysis_path, out) -> Path:
 
 
 def main(argv=None) -> int:
-    """``python -m evaluation.approximation_study.docs_data STUDY OUT``: :func:`strip_for_docs` of each of
-    :data:`CONDITIONS` in the folder STUDY (``make analysis``'s) into ``OUT/<condition>.nc``."""
+    """``python -m evaluation.approximation_study.docs_data STUDY OUT [--conditions C,...]``: :func:`strip_for_docs`
+    of each of :data:`CONDITIONS` (or those named) in the folder STUDY (``make analysis``'s) into ``OUT/<condition>.nc``."""
     import argparse
 
-    parser = argparse.ArgumentParser(description=main.__doc__)
+    from evaluation.cli.common import comma_names
+
+    parser = argparse.ArgumentParser(prog="python -m evaluation.approximation_study.docs_data", description=main.__doc__)
     parser.add_argument("study", help="folder of make analysis (results/study)")
     parser.add_argument("out", help="folder to write (docs/study_data)")
+    parser.add_argument(
+        "--conditions",
+        default=",".join(CONDITIONS),
+        help=f"comma-separated conditions to copy, of {', '.join(CONDITIONS)} (default: all); the others stay as they are",
+    )
     args = parser.parse_args(argv)
-    for condition in CONDITIONS:
+    try:
+        conditions = comma_names(args.conditions, "--conditions")
+    except ValueError as err:
+        parser.error(str(err))
+    unknown = [c for c in conditions if c not in CONDITIONS] or ([] if conditions else ["(none)"])
+    if unknown:
+        parser.error(f"--conditions: unknown {', '.join(unknown)}; the conditions are {', '.join(CONDITIONS)}")
+    missing = [c for c in conditions if not (Path(args.study) / c / "efe_analysis.nc").is_file()]
+    if missing:  # checked before any copy: all or nothing
+        parser.error(f"no analysis file for {', '.join(missing)} in {args.study} (run make analysis first)")
+    for condition in conditions:
         print(strip_for_docs(Path(args.study) / condition / "efe_analysis.nc", Path(args.out) / f"{condition}.nc"))
     return 0
 

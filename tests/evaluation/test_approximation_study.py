@@ -276,6 +276,25 @@ def test_study_end_to_end_from_the_command_line(tmp_path, capsys):
     assert stripped.stat().st_size < (out / "efe_analysis.nc").stat().st_size
     assert write_study(stripped, tmp_path / "docs" / "a" / "ANALYSIS.md").read_text() == text
 
+    from evaluation.approximation_study.docs_data import main as study_data
+
+    (tmp_path / "made" / "paper").mkdir(parents=True)  # make study-data with one condition of make analysis done
+    (tmp_path / "made" / "paper" / "efe_analysis.nc").write_bytes((out / "efe_analysis.nc").read_bytes())
+    data = tmp_path / "study_data"
+    capsys.readouterr()
+    for argv, message in (
+        ([], "no analysis file for gamma, prior1, horizon"),
+        (["--conditions", "paper,papr"], "unknown papr"),
+        (["--conditions", "paper,paper"], "lists paper twice"),
+    ):
+        with pytest.raises(SystemExit):
+            study_data([str(tmp_path / "made"), str(data), *argv])
+        assert message in capsys.readouterr().err
+    assert not data.exists()  # nothing written
+    assert study_data([str(tmp_path / "made"), str(data), "--conditions", "paper"]) == 0
+    assert [p.name for p in data.iterdir()] == ["paper.nc"]
+    assert write_study(data / "paper.nc", tmp_path / "docs" / "p" / "ANALYSIS.md").read_text() == text
+
     second = tmp_path / "study" / "b"
     second.mkdir()
     (second / "efe_analysis.nc").write_bytes((out / "efe_analysis.nc").read_bytes())
