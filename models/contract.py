@@ -100,6 +100,10 @@ class ArmModel(NamedTuple):
         The program is the paper's arm: a Gaussian prior ``N(prior_mean 1, prior_var I)`` over the
         flat softmax ``Theta`` of one arm (``softmax_layout`` and not ``pooled``). The exact Gaussian
         belief over ``Theta`` and the online logit-space Laplace (``laplace``) then apply.
+    constraints : dict, optional
+        Hyperparameter name -> the NumPyro constraint its value must satisfy
+        (``numpyro.distributions.constraints.positive`` for a scale or a concentration); :meth:`bind`
+        refuses a value outside it by name, before anything is traced.
     """
 
     name: str
@@ -114,6 +118,7 @@ class ArmModel(NamedTuple):
     log_concave: bool = False
     description: str = ""
     gaussian_prior: bool = False
+    constraints: dict | None = None
 
     def n_model_outcomes(self, n_labels: int) -> int:
         """Number of outcomes the program sees: 2 for a binary model, else the number of labels."""
@@ -142,6 +147,9 @@ class ArmModel(NamedTuple):
                 finite = False
             if not finite:
                 raise ValueError(f"model {self.name!r}: hyperparameter {key} must be a finite number, got {value!r}")
+            constraint = (self.constraints or {}).get(key)
+            if constraint is not None and not bool(np.all(constraint.check(np.asarray(value, dtype=float)))):
+                raise ValueError(f"model {self.name!r}: hyperparameter {key} must be {describe_constraint(constraint)}, got {value!r}")
         kwargs = {**self.hyperparameters, **hyperparameters, "n_outcomes": int(n_outcomes)}
         if self.pooled:
             if n_arms is None:
@@ -156,6 +164,18 @@ class ArmModel(NamedTuple):
                 return self.program(contexts, outcomes, mask=mask, **kwargs)
 
         return bound
+
+
+def describe_constraint(constraint) -> str:
+    """A NumPyro constraint in words: ``"> 0"`` for ``constraints.positive``, ``"in [0, 1]"`` for an interval."""
+    lower, upper = getattr(constraint, "lower_bound", None), getattr(constraint, "upper_bound", None)
+    if lower is not None and upper is not None:
+        return f"in [{lower:g}, {upper:g}]"
+    if lower is not None:
+        return f"> {lower:g}"
+    if upper is not None:
+        return f"< {upper:g}"
+    return f"in the support {constraint!r}"
 
 
 def code_outcome(model: ArmModel, outcome: Array, target: Array) -> Array:
@@ -213,6 +233,13 @@ def check_model(model: ArmModel, *, n_features: int = 2, n_labels: int = 3, n_ar
             "gaussian_prior needs softmax_layout, one arm (not pooled), labels (not binary) and the "
             "hyperparameters prior_mean and prior_var",
         )
+    for key, constraint in (model.constraints or {}).items():
+        if key not in model.hyperparameters:
+            _fail(name, f"constraints names {key!r}, which is not one of its hyperparameters ({', '.join(model.hyperparameters)})")
+        if not callable(getattr(constraint, "check", None)):
+            _fail(name, f"the constraint of {key!r} must be a NumPyro constraint (with .check), got {constraint!r}")
+        if not bool(np.all(constraint.check(np.asarray(model.hyperparameters[key], dtype=float)))):
+            _fail(name, f"the default {key}={model.hyperparameters[key]!r} is not {describe_constraint(constraint)}")
     n_out = model.n_model_outcomes(n_labels)
     rng = np.random.default_rng(0)
     contexts = jnp.asarray(rng.normal(size=(2, n_features)))

@@ -16,6 +16,7 @@ coordinates.
 import jax.numpy as jnp
 import numpyro
 import numpyro.distributions as dist
+from numpyro.distributions import constraints
 from jax import Array
 from jax.scipy.special import digamma
 
@@ -53,5 +54,6 @@ DIRICHLET_ARM = ArmModel(
     arm_params=lambda latents: latents["probs"],
     logits=lambda probs, context: jnp.log(probs),
     hyperparameters={"concentration": 1.0},
+    constraints={"concentration": constraints.positive},  # Dir(alpha 1) needs alpha > 0
     description="non-contextual categorical arm with a Dirichlet prior (closed-form posterior and EFE)",
 )

@@ -21,6 +21,7 @@ state for all arms (:mod:`inference.arms`).
 import jax.numpy as jnp
 import numpyro
 import numpyro.distributions as dist
+from numpyro.distributions import constraints
 from jax import Array
 
 from models.contract import ArmModel
@@ -59,6 +60,7 @@ HIERARCHICAL_SOFTMAX = ArmModel(
     arm_params=lambda latent: flatten_theta(latent["mean"] + latent["tau"] * latent["eta"]),
     logits=flat_logits,
     hyperparameters={"prior_mean": 0.5, "prior_var": 5.0, "pool_scale": 1.0},
+    constraints={"pool_scale": constraints.positive},  # the half-normal's scale
     softmax_layout=True,
     pooled=True,
     description="softmax arms around a shared population mean (partial pooling across sites)",

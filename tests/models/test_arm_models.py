@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro
 import numpyro.distributions as dist
+from numpyro.distributions import constraints
 import pytest
 from numpyro.infer import MCMC, NUTS
 
@@ -89,6 +90,21 @@ def test_a_numeric_hyperparameter_must_be_a_finite_number(value):
     get_model("hierarchical_softmax").bind(3, 2, pool_scale=2)  # an integer is a number
 
 
+@pytest.mark.parametrize(
+    "model, key, value, words",
+    [("dirichlet_arm", "concentration", 0.0, "> 0"), ("dirichlet_arm", "concentration", -1, "> 0"), ("hierarchical_softmax", "pool_scale", -0.5, "> 0")],
+)
+def test_a_hyperparameter_outside_its_constraint_is_refused_by_name(model, key, value, words):
+    """``--model-option concentration=0`` was NumPyro's "Dirichlet distribution got invalid concentration parameter."
+    from inside the traced program, and ``pool_scale=-1`` its "Normal distribution got invalid scale parameter.",
+    neither naming the option; now one line names it, before anything is traced."""
+    from models import get_model
+
+    with pytest.raises(ValueError, match=f"hyperparameter {key} must be {words}, got {re.escape(repr(value))}"):
+        get_model(model).bind(3, 2, **{key: value})
+    get_model(model).bind(3, 2, **{key: 0.25})  # inside it
+
+
 def _no_mask(contexts, outcomes=None, *, n_outcomes, scale=1.0, mask=None):
     w = numpyro.sample("w", dist.Normal(0.0, scale).expand((contexts.shape[1] + 1, n_outcomes)).to_event(2))
     with numpyro.plate("obs", contexts.shape[0]):
@@ -110,6 +126,9 @@ def _extra_site(contexts, outcomes=None, *, n_outcomes, scale=1.0, mask=None):
         (GOOD._replace(arm_params=lambda latent: latent["w"]), "arm_params must return \\(P,\\)"),
         (GOOD._replace(hyperparameters={"width": 1.0}), "does not run as program"),
         (GOOD._replace(logits=lambda p, x: p[:2]), "logits must return"),
+        (GOOD._replace(constraints={"width": constraints.positive}), "constraints names 'width'"),
+        (GOOD._replace(constraints={"scale": "positive"}), "must be a NumPyro constraint"),
+        (GOOD._replace(constraints={"scale": constraints.greater_than(2.0)}), "the default scale=1.0 is not > 2"),
     ],
 )
 def test_contract_violations_are_named(broken, message):
