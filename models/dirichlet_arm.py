@@ -16,9 +16,9 @@ coordinates.
 import jax.numpy as jnp
 import numpyro
 import numpyro.distributions as dist
-from numpyro.distributions import constraints
 from jax import Array
 from jax.scipy.special import digamma
+from numpyro.distributions import constraints
 
 from models.contract import ArmModel
 

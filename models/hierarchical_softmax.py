@@ -21,8 +21,8 @@ state for all arms (:mod:`inference.arms`).
 import jax.numpy as jnp
 import numpyro
 import numpyro.distributions as dist
-from numpyro.distributions import constraints
 from jax import Array
+from numpyro.distributions import constraints
 
 from models.contract import ArmModel
 from models.layout import augment, flat_logits, flatten_theta

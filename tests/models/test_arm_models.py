@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import numpyro
 import numpyro.distributions as dist
-from numpyro.distributions import constraints
 import pytest
+from numpyro.distributions import constraints
 from numpyro.infer import MCMC, NUTS
 
 from bandits import Agent
@@ -92,7 +92,11 @@ def test_a_numeric_hyperparameter_must_be_a_finite_number(value):
 
 @pytest.mark.parametrize(
     "model, key, value, words",
-    [("dirichlet_arm", "concentration", 0.0, "> 0"), ("dirichlet_arm", "concentration", -1, "> 0"), ("hierarchical_softmax", "pool_scale", -0.5, "> 0")],
+    [
+        ("dirichlet_arm", "concentration", 0.0, "> 0"),
+        ("dirichlet_arm", "concentration", -1, "> 0"),
+        ("hierarchical_softmax", "pool_scale", -0.5, "> 0"),
+    ],
 )
 def test_a_hyperparameter_outside_its_constraint_is_refused_by_name(model, key, value, words):
     """``--model-option concentration=0`` was NumPyro's "Dirichlet distribution got invalid concentration parameter."
