@@ -29,6 +29,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import numpyro
 import numpyro.distributions as dist
+from numpyro.distributions import constraints
 
 from bandits.instance import synthetic_instance
 from evaluation.experiment import run_scenario
@@ -62,6 +63,7 @@ def student_t_arm(contexts, outcomes=None, *, n_outcomes, df=3.0, scale=1.5, mas
 STUDENT_T_ARM = ArmModel(
     "student_t_arm", student_t_arm, latent=("theta",), arm_params=lambda sites: flatten_theta(sites["theta"]),
     logits=flat_logits, hyperparameters={"df": 3.0, "scale": 1.5}, softmax_layout=True,
+    constraints={"df": constraints.positive, "scale": constraints.positive},  # a value outside is refused by name
 )
 register_model(STUDENT_T_ARM, replace=True);  # traced on a two-row history: every clause of the contract is checked
 
