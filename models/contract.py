@@ -148,7 +148,7 @@ class ArmModel(NamedTuple):
             if not finite:
                 raise ValueError(f"model {self.name!r}: hyperparameter {key} must be a finite number, got {value!r}")
             constraint = (self.constraints or {}).get(key)
-            if constraint is not None and not bool(np.all(constraint.check(np.asarray(value, dtype=float)))):
+            if constraint is not None and not satisfies(constraint, value):
                 raise ValueError(f"model {self.name!r}: hyperparameter {key} must be {describe_constraint(constraint)}, got {value!r}")
         kwargs = {**self.hyperparameters, **hyperparameters, "n_outcomes": int(n_outcomes)}
         if self.pooled:
@@ -166,15 +166,22 @@ class ArmModel(NamedTuple):
         return bound
 
 
+def satisfies(constraint, value) -> bool:
+    """Whether every element of the number or array ``value`` lies in the NumPyro ``constraint``."""
+    return bool(np.all(constraint.check(np.asarray(value, dtype=float))))
+
+
 def describe_constraint(constraint) -> str:
-    """A NumPyro constraint in words: ``"> 0"`` for ``constraints.positive``, ``"in [0, 1]"`` for an interval."""
+    """A NumPyro constraint in words: ``"> 0"`` for ``constraints.positive``, ``">= 0"`` for ``nonnegative``,
+    ``"in [0, 1]"`` for ``unit_interval``; a bound counts as included when the constraint holds at it."""
     lower, upper = getattr(constraint, "lower_bound", None), getattr(constraint, "upper_bound", None)
+    closed = {b: b is not None and satisfies(constraint, b) for b in (lower, upper)}
     if lower is not None and upper is not None:
-        return f"in [{lower:g}, {upper:g}]"
+        return f"in {'[' if closed[lower] else '('}{lower:g}, {upper:g}{']' if closed[upper] else ')'}"
     if lower is not None:
-        return f"> {lower:g}"
+        return f"{'>=' if closed[lower] else '>'} {lower:g}"
     if upper is not None:
-        return f"< {upper:g}"
+        return f"{'<=' if closed[upper] else '<'} {upper:g}"
     return f"in the support {constraint!r}"
 
 
@@ -238,7 +245,7 @@ def check_model(model: ArmModel, *, n_features: int = 2, n_labels: int = 3, n_ar
             _fail(name, f"constraints names {key!r}, which is not one of its hyperparameters ({', '.join(model.hyperparameters)})")
         if not callable(getattr(constraint, "check", None)):
             _fail(name, f"the constraint of {key!r} must be a NumPyro constraint (with .check), got {constraint!r}")
-        if not bool(np.all(constraint.check(np.asarray(model.hyperparameters[key], dtype=float)))):
+        if not satisfies(constraint, model.hyperparameters[key]):
             _fail(name, f"the default {key}={model.hyperparameters[key]!r} is not {describe_constraint(constraint)}")
     n_out = model.n_model_outcomes(n_labels)
     rng = np.random.default_rng(0)

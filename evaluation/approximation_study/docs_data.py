@@ -44,9 +44,9 @@ def main(argv=None) -> int:
         conditions = comma_names(args.conditions, "--conditions")
     except ValueError as err:
         parser.error(str(err))
-    unknown = [c for c in conditions if c not in CONDITIONS] or ([] if conditions else ["(none)"])
-    if unknown:
-        parser.error(f"--conditions: unknown {', '.join(unknown)}; the conditions are {', '.join(CONDITIONS)}")
+    unknown = [c for c in conditions if c not in CONDITIONS]
+    if unknown or not conditions:
+        parser.error(f"--conditions: unknown {', '.join(unknown) or '(none given)'}; the conditions are {', '.join(CONDITIONS)}")
     missing = [c for c in conditions if not (Path(args.study) / c / "efe_analysis.nc").is_file()]
     if missing:  # checked before any copy: all or nothing
         parser.error(f"no analysis file for {', '.join(missing)} in {args.study} (run make analysis first)")

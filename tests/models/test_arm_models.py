@@ -109,6 +109,17 @@ def test_a_hyperparameter_outside_its_constraint_is_refused_by_name(model, key, 
     get_model(model).bind(3, 2, **{key: 0.25})  # inside it
 
 
+def test_a_constraint_in_words_says_whether_its_bounds_are_included():
+    from models.contract import describe_constraint
+
+    assert [describe_constraint(c) for c in (constraints.positive, constraints.nonnegative, constraints.unit_interval)] == [
+        "> 0",
+        ">= 0",
+        "in [0, 1]",
+    ]
+    assert describe_constraint(constraints.open_interval(0.0, 2.0)) == "in (0, 2)"
+
+
 def _no_mask(contexts, outcomes=None, *, n_outcomes, scale=1.0, mask=None):
     w = numpyro.sample("w", dist.Normal(0.0, scale).expand((contexts.shape[1] + 1, n_outcomes)).to_event(2))
     with numpyro.plate("obs", contexts.shape[0]):
