@@ -62,13 +62,15 @@ run: $(BIN)/.installed
 STUDY   ?= $(RESULTS)/study
 STUDY_SIZE := $(if $(FULL),--full,)
 STUDY_PAIRS := --backends laplace,nuts --approximations laplace,mc,unscented
+# FULL=1 tunes gamma on 20 runs per (pair, gamma), the paper's initial trials; each pair's best is then run at 100
+STUDY_TUNING := $(if $(FULL),--tuning-runs 20,)
 OTHER_HORIZON ?= $(if $(FULL),60,80)
 # One checkpoint folder for the four: the gamma grid's analysis reuses the paper analysis' regret at gamma 30, the
 # other horizon's reuses the gamma grid's states (evaluation/analysis_checkpoint.py).
 STUDY_CHECKPOINT := --checkpoint $(STUDY)/checkpoint
 analysis: $(BIN)/.installed
 	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_CHECKPOINT) --out $(STUDY)/paper
-	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_CHECKPOINT) $(STUDY_PAIRS) --gammas 10,30,100 --out $(STUDY)/gamma
+	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_CHECKPOINT) $(STUDY_PAIRS) --gammas 10,30,100 $(STUDY_TUNING) --out $(STUDY)/gamma
 	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_CHECKPOINT) $(STUDY_PAIRS) --regret-steps $(OTHER_HORIZON) --out $(STUDY)/horizon
 	$(BIN)/aif-cmab analyze-efe $(STUDY_SIZE) $(STUDY_CHECKPOINT) $(STUDY_PAIRS) --scenario evaluation/approximation_study/dynamic_prior1.toml --out $(STUDY)/prior1
 	$(BIN)/aif-cmab report --analysis $(STUDY)/paper $(STUDY)/gamma $(STUDY)/prior1 $(STUDY)/horizon --out $(STUDY)/ANALYSIS.md

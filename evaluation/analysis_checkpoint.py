@@ -40,7 +40,7 @@ import numpy as np
 PACKAGES = ("bandits", "inference", "models", "evaluation")
 
 #: Options of :class:`~evaluation.efe_analysis.AnalysisConfig` that only the regret stage reads.
-REGRET_FIELDS = ("regret_runs", "regret_steps", "runner_options", "gamma_grid")
+REGRET_FIELDS = ("regret_runs", "regret_steps", "runner_options", "gamma_grid", "tuning_runs")
 
 #: Why a file under a key's name is not reused when the key inside differs.
 FOREIGN = "the key inside it is not the key of its name (an edited, truncated or foreign file)"

@@ -194,8 +194,9 @@ def _regret_section(ds, tables, reference) -> list[str]:
         f"Final cumulative pseudo-regret after {cond['horizon']} steps, {cond['regret_runs']} runs, mean ± se; Δ: the paired "
         "difference run by run (every pair sees the same draws), mean [95 % interval, mean ± 1.96 se]. "
         + (
-            f"Best gamma: the least mean regret over the grid {', '.join(f'{g:g}' for g in cond['gamma_grid'])} on the tuning "
-            "draws (another seed), then evaluated on the analysis' draws, so the selection's optimism is not in the number. "
+            f"Best gamma: the least mean regret over the grid {', '.join(f'{g:g}' for g in cond['gamma_grid'])} on "
+            f"{cond['tuning_runs']} runs of the tuning draws (another seed), then evaluated on the analysis' draws, "
+            "so the selection's optimism is not in the number. "
             if grid is not None
             else "No gamma grid in this analysis (analyze-efe --gammas adds one). "
         )
@@ -251,7 +252,12 @@ def study_markdown(ds: xr.Dataset, reference: tuple | None = None, tables: dict 
                 ["states", f"{cond['states']} (steps {', '.join(map(str, cond['state_steps']))}) x {cond['arms']} arms"],
                 ["reference", cond["reference"]],
                 ["Monte Carlo draws of `mc`", cond["n_samples"]],
-                ["gamma grid", ", ".join(f"{g:g}" for g in cond["gamma_grid"]) or "none"],
+                [
+                    "gamma grid",
+                    f"{', '.join(f'{g:g}' for g in cond['gamma_grid'])} ({cond['tuning_runs']} tuning runs each)"
+                    if cond["gamma_grid"]
+                    else "none",
+                ],
                 ["instance", cond["instance"]],
             ],
             ["condition", "value"],

@@ -26,6 +26,11 @@ from evaluation.approximation_study.exploration import CURVES, PER_RUN
 N_BINS = (0, 1, 6, 21, 51)
 
 
+def _tuning_dim(grid_regret: xr.DataArray) -> str:
+    """The run dim of ``grid_regret``: ``tuning_run``, or ``regret_run`` in files written before ``tuning_runs``."""
+    return "tuning_run" if "tuning_run" in grid_regret.dims else "regret_run"
+
+
 def n_bin_labels(edges=N_BINS) -> list[str]:
     """``["0", "1-5", ..., ">= 51"]`` for the bins of :data:`N_BINS`."""
     labels = []
@@ -101,6 +106,6 @@ def study_tables(ds: xr.Dataset, reference: tuple) -> dict:
     }
     if "best_gamma_regret" in ds:
         tables["best_gamma"] = paired(ds["best_gamma_regret"], reference).assign(
-            best_gamma=ds["best_gamma"], tuning=ds["grid_regret"].mean("regret_run")
+            best_gamma=ds["best_gamma"], tuning=ds["grid_regret"].mean(_tuning_dim(ds["grid_regret"]))
         )
     return tables

@@ -54,6 +54,7 @@ def conditions(ds: xr.Dataset) -> dict:
         "reference": f"{config['reference_chains']} x {config['reference_draws']} NUTS draws per (state, arm)",
         "n_samples": config["n_samples"],
         "gamma_grid": config.get("gamma_grid", []),
+        "tuning_runs": config.get("tuning_runs") or config["regret_runs"],
         "instance": _instance_name(provenance, ds.sizes["arm"]),
     }
 

@@ -67,6 +67,13 @@ def add_parser(sub) -> None:
         "evaluated at its best one (the approximation study's item 4; default: no grid; costs one regret run per "
         "pair and gamma, plus one per pair)",
     )
+    efe.add_argument(
+        "--tuning-runs",
+        type=int,
+        default=None,
+        help="runs of each tuning experiment of the gamma grid, on the tuning draws (default: --regret-runs; the "
+        "paper's initial trials used 20); the evaluation at each pair's best gamma has --regret-runs",
+    )
     _add_preset_and_checkpoint_arguments(efe)
     efe.set_defaults(func=handle)
 
@@ -125,6 +132,7 @@ def _check_arguments(args, approximations: str) -> None:
         ("--regret-steps", args.regret_steps, 1),
         ("--reference-draws", args.reference_draws, 1),
         ("--keep-draws", args.keep_draws, 0),
+        ("--tuning-runs", args.tuning_runs, 1),
     ):
         if value is not None and value < minimum:
             raise ValueError(f"{flag} must be at least {minimum}, got {value}")
@@ -165,6 +173,10 @@ def _sizes(args) -> dict:
         from evaluation.approximation_study.gamma_grid import check_gamma_grid
 
         check_gamma_grid(sizes["gamma_grid"])
+        if args.tuning_runs is not None:
+            sizes["tuning_runs"] = args.tuning_runs
+    elif args.tuning_runs is not None:
+        raise ValueError("--tuning-runs sizes the gamma grid's tuning: give --gammas too")
     from inference.validation import repeated  # imports NumPy: not at the CLI's parse time
 
     twice = repeated(sizes["state_steps"])  # checked as integers: 5 and 05 are one step

@@ -49,6 +49,8 @@ class AnalysisConfig:
         r_hat and ESS are computed from all of them first.
     gamma_grid : precisions at which every pair is tuned and evaluated at its best
         (:mod:`evaluation.approximation_study.gamma_grid`; empty: no grid).
+    tuning_runs : runs of each tuning experiment of the grid (0: ``regret_runs``; the paper's
+        initial trials used 20). The evaluation at the best gamma always has ``regret_runs``.
     """
 
     scenario: str = "dynamic"
@@ -70,11 +72,13 @@ class AnalysisConfig:
     model_options: dict = field(default_factory=dict)
     keep_draws: int = KEEP_DRAWS
     gamma_grid: tuple = ()
+    tuning_runs: int = 0
 
     def __post_init__(self):
         from evaluation.approximation_study.gamma_grid import check_gamma_grid
 
         check_count(self.keep_draws, "keep_draws", minimum=0)
+        check_count(self.tuning_runs, "tuning_runs", minimum=0)
         if not np.isfinite(float(self.gamma)) or float(self.gamma) <= 0:
             raise ValueError(f"gamma must be finite and > 0, got {self.gamma}")
         object.__setattr__(self, "gamma_grid", check_gamma_grid(self.gamma_grid))
@@ -100,6 +104,8 @@ class AnalysisConfig:
             raise ValueError("the reference NUTS needs positive chains, warmup and draws")
         if self.reference_chains < 2:
             raise ValueError("the reference needs >= 2 chains for r_hat")
+        if self.tuning_runs and not self.gamma_grid:
+            raise ValueError(f"tuning_runs={self.tuning_runs} without a gamma grid: give the grid's precisions too")
         if self.regret_runs < 0 or self.regret_steps < 1:
             raise ValueError("regret_runs must be >= 0 and regret_steps >= 1")
         from evaluation.scenarios import get_scenario

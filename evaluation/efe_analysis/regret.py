@@ -53,7 +53,8 @@ def regret_stage(scenario, instance, config: AnalysisConfig, bar=None, checkpoin
     dict of arrays: ``final_regret`` (b, a, run), ``regret_seconds`` (b, a), ``explore_<m>``
     (b, a, run) for the per-run measures and (b, a, step) for the curves; with a grid
     (:func:`~evaluation.approximation_study.gamma_grid.run_gamma_grid`) also ``grid_regret``
-    (b, a, gamma, run), ``best_gamma`` (b, a), ``best_gamma_regret`` (b, a, run).
+    (b, a, gamma, tuning run: ``config.tuning_runs`` of them, or ``regret_runs`` when 0),
+    ``best_gamma`` (b, a), ``best_gamma_regret`` (b, a, run).
     """
     from dataclasses import replace
 
@@ -73,14 +74,17 @@ def regret_stage(scenario, instance, config: AnalysisConfig, bar=None, checkpoin
     def run_pair(backend, approx, gamma, seed):
         main = np.isclose(gamma, config.gamma) and seed == config.seed
         tag = "" if main else f"_gamma{gamma:g}_seed{seed}"
+        # the grid's tuning runs (another seed) may be fewer than the evaluation's (the paper's initial trials)
+        runs = config.tuning_runs if seed != config.seed and config.tuning_runs else config.regret_runs
+        run_config = replace(config, gamma=gamma, seed=seed, regret_runs=runs)
         stored = key = None
         if checkpoint is not None:
-            key = regret_key(replace(config, gamma=gamma, seed=seed), instance, precision, backend, approx)
-            stored = checkpoint.load_regret(backend, approx, key, config.regret_runs, fields=RECORD_FIELDS, tag=tag)
+            key = regret_key(run_config, instance, precision, backend, approx)
+            stored = checkpoint.load_regret(backend, approx, key, runs, fields=RECORD_FIELDS, tag=tag)
         if stored is None:
             if bar is not None:
                 bar.set_postfix_str(f"regret {backend}/{approx}" + ("" if main else f" gamma {gamma:g}"))
-            stored = pair_record(scenario, instance, config, backend, approx, gamma, seed)
+            stored = pair_record(scenario, instance, run_config, backend, approx, gamma, seed)
             if checkpoint is not None:
                 checkpoint.save_regret(backend, approx, key, stored, tag=tag)
         return stored
@@ -106,7 +110,7 @@ REGRET_DIMS = {
     "regret_seconds": ("backend", "approximation"),
     **{f"explore_{m}": ("backend", "approximation", "regret_run") for m in PER_RUN},
     **{f"explore_{m}": ("backend", "approximation", "regret_step") for m in CURVES},
-    "grid_regret": ("backend", "approximation", "gamma", "regret_run"),
+    "grid_regret": ("backend", "approximation", "gamma", "tuning_run"),
     "best_gamma": ("backend", "approximation"),
     "best_gamma_regret": ("backend", "approximation", "regret_run"),
 }
@@ -119,7 +123,7 @@ def with_regret(ds: xr.Dataset, regret: dict, config: AnalysisConfig | None = No
     another regret stage takes the new one whole. ``config`` gives the grid's
     ``gamma`` coordinate.
     """
-    ds = ds.drop_vars([v for v in (*REGRET_DIMS, "regret_run", "regret_step", "gamma") if v in ds.variables])
+    ds = ds.drop_vars([v for v in (*REGRET_DIMS, "regret_run", "regret_step", "gamma", "tuning_run") if v in ds.variables])
     ds.attrs = {k: v for k, v in ds.attrs.items() if k != "checkpoint_key"}  # a new dict: the caller's stays as it was
     ds = ds.assign({name: (REGRET_DIMS[name], value) for name, value in regret.items()})
     coords = {"regret_run": np.arange(regret["final_regret"].shape[-1])}
@@ -127,4 +131,5 @@ def with_regret(ds: xr.Dataset, regret: dict, config: AnalysisConfig | None = No
         coords["regret_step"] = np.arange(regret["explore_best_rate"].shape[-1])
     if "grid_regret" in regret:
         coords["gamma"] = list(config.gamma_grid)
+        coords["tuning_run"] = np.arange(regret["grid_regret"].shape[-1])
     return ds.assign_coords(coords)

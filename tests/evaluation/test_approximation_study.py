@@ -222,6 +222,8 @@ def test_bad_gamma_grid(grid, message):
         (["analyze-efe", "--gammas", ""], "--gammas is empty"),
         (["analyze-efe", "--gammas", "10,-3"], "finite and > 0"),
         (["analyze-efe", "--gammas", "ten"], "comma-separated numbers"),
+        (["analyze-efe", "--tuning-runs", "5"], "give --gammas too"),
+        (["analyze-efe", "--gammas", "10,30", "--tuning-runs", "0"], "--tuning-runs must be at least 1"),
     ],
 )
 def test_bad_gamma_grid_on_the_command_line(argv, message, tmp_path, capsys):
@@ -248,9 +250,10 @@ def test_study_end_to_end_from_the_command_line(tmp_path, capsys):
         "--runs", "1",
         "--state-steps", "3,8",
         "--reference-draws", "150",
-        "--regret-runs", "2",
+        "--regret-runs", "3",
         "--regret-steps", "6",
         "--gammas", "10,30",
+        "--tuning-runs", "2",
         "--quiet",
         "--out", str(out),
     ]  # fmt: skip
@@ -260,7 +263,9 @@ def test_study_end_to_end_from_the_command_line(tmp_path, capsys):
     for name in ("error_sources", "calibration", "exploration", "regret"):
         assert (out / "figures" / f"{name}.png").stat().st_size > 1000
     regret = ds["final_regret"].sel(backend="laplace", approximation="laplace")
-    assert f"{float(regret.mean()):.2f} ± {float(regret.std(ddof=1) / np.sqrt(2)):.2f}" in text
+    assert f"{float(regret.mean()):.2f} ± {float(regret.std(ddof=1) / np.sqrt(3)):.2f}" in text
+    assert ds["grid_regret"].sizes["tuning_run"] == 2 and ds["best_gamma_regret"].sizes["regret_run"] == 3
+    assert "10, 30 (2 tuning runs each)" in text
     parts = decompose(ds)
     visited = ds["n_obs"] > 0
     cell = float(np.abs(parts["G_integral"].sel(approximation="laplace")).where(visited).mean())
