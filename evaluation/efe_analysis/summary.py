@@ -99,7 +99,9 @@ def summary_markdown(ds: xr.Dataset) -> str:
                 "(negative: less regret than the reference pair)."
                 if has_ref
                 else f"Δ regret: not computed, the reference pair {b0} + {a0} was not run."
-            ),
+            )
+            + " Regret run s: the wall-clock seconds of each pair's experiment, compilation included (on a shared "
+            "or paused machine not a timing).",
             "",
             markdown_table(
                 rows,
@@ -112,7 +114,7 @@ def summary_markdown(ds: xr.Dataset) -> str:
                     "KL q(a)",
                     "final regret",
                     f"Δ regret vs {b0}+{a0}",
-                    "regret run s",
+                    "regret run s (wall)",
                 ],
             ),
             "",
