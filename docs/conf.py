@@ -130,7 +130,33 @@ def _skip_typing(app, what, name, obj, skip, options):
     return None
 
 
+def _one_numpydoc_template(app):
+    """numpydoc's ``get_doc_object`` with its Jinja template compiled once per build, not once per object.
+
+    numpydoc builds a template environment and compiles ``numpydoc_docstring.rst`` for every documented object
+    (about 3000 compilations, 6-8 s of a 35 s build on 2 cores); its ``setup`` takes a ``get_doc_object_`` for
+    such a replacement. The docstrings are rendered by the same template and classes, so the pages are the same.
+    """
+    from jinja2.sandbox import SandboxedEnvironment
+    from numpydoc import docscrape, docscrape_sphinx
+    from numpydoc import numpydoc as extension
+    from sphinx.jinja2glue import BuiltinTemplateLoader
+
+    loader = BuiltinTemplateLoader()
+    loader.init(app.builder, dirs=[str(Path(docscrape_sphinx.__file__).parent / "templates")])
+    template = SandboxedEnvironment(loader=loader).get_template("numpydoc_docstring.rst")
+    kinds = dict(class_doc=docscrape_sphinx.SphinxClassDoc, func_doc=docscrape_sphinx.SphinxFunctionDoc, obj_doc=docscrape_sphinx.SphinxObjDoc)
+
+    def get_doc_object(obj, what=None, doc=None, config=None, builder=None):
+        config = {} if config is None else config
+        config["template"] = template
+        return docscrape.get_doc_object(obj, what=what, doc=doc, config=config, **kinds)
+
+    extension.get_doc_object = get_doc_object
+
+
 def setup(app):
+    app.connect("builder-inited", _one_numpydoc_template)
     app.connect("builder-inited", _copy_report)
     app.connect("builder-inited", _build_study)
     app.connect("autodoc-skip-member", _skip_typing)
