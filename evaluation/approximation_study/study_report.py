@@ -9,6 +9,7 @@ under.
 """
 
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import xarray as xr
@@ -298,20 +299,37 @@ def select_pairs(ds: xr.Dataset, backends=None, approximations=None) -> xr.Datas
     return ds
 
 
-def write_study(analysis_path, out=None, reference: tuple | None = None, select=None) -> Path:
+class Study(NamedTuple):
+    """One analysis as the study reads it: the (selected) dataset and :func:`study_tables`' tables of it."""
+
+    ds: xr.Dataset
+    tables: dict
+
+
+def read_study(analysis_path, select=None, reference: tuple | None = None) -> Study:
+    """Open an analysis file for the study (checked to be decomposable), restrict it with ``select``, compute its tables.
+
+    Reading is most of a study's time on its committed files; :func:`write_study_pages` and ``report --analysis``
+    read each analysis once and give the result to :func:`write_study` and :func:`write_conditions`.
+    """
+    ds = _open_study(Path(analysis_path), select)
+    return Study(ds, study_tables(ds, reference or _reference()))
+
+
+def write_study(analysis_path, out=None, reference: tuple | None = None, select=None, study: Study | None = None) -> Path:
     """Read an analysis file, write the study to ``out`` (default: ``ANALYSIS.md`` beside the file), figures in ``figures/`` beside it.
 
-    ``select`` (``Dataset -> Dataset``, e.g. :func:`select_pairs`) restricts the study before anything is written.
+    ``select`` (``Dataset -> Dataset``, e.g. :func:`select_pairs`) restricts the study before anything is written;
+    ``study``: the file already read by :func:`read_study` (with the same ``select`` and ``reference``).
     """
     from bandits.files import write_text
 
     path = Path(analysis_path)
-    ds = _open_study(path, select)
     reference = reference or _reference()
+    study = study or read_study(path, select, reference)
     out = Path(out) if out is not None else path.parent / "ANALYSIS.md"
-    tables = study_tables(ds, reference)
-    text = study_markdown(ds, reference, tables)
-    plot_study(tables, ds, out.parent / "figures")
+    text = study_markdown(study.ds, reference, study.tables)
+    plot_study(study.tables, study.ds, out.parent / "figures")
     return write_text(out, text)
 
 
@@ -329,11 +347,11 @@ def _open_study(path: Path, select=None) -> xr.Dataset:
     return select(ds) if select is not None else ds
 
 
-def conditions_rows(paths, select=None, reference: tuple | None = None, start=".", files=None) -> list[list[str]]:
+def conditions_rows(paths, select=None, reference: tuple | None = None, start=".", files=None, studies=None) -> list[list[str]]:
     """One row per analysis: its conditions, the paper's and the reference pair's regret, the least-regret pair, the verdicts.
 
     Each row links to the ``ANALYSIS.md`` beside ``paths[i]``, relative to the folder ``start``; the analysis is
-    read from ``files[i]`` (default: ``paths[i]`` itself).
+    read from ``files[i]`` (default: ``paths[i]`` itself), or given already read as ``studies[i]`` (:func:`read_study`).
     """
     import os
 
@@ -341,8 +359,7 @@ def conditions_rows(paths, select=None, reference: tuple | None = None, start=".
     rows = []
     for i, path in enumerate(paths):
         path = Path(path)
-        ds = _open_study(Path(files[i]) if files is not None else path, select)
-        tables = study_tables(ds, reference)
+        ds, tables = studies[i] if studies is not None else read_study(files[i] if files is not None else path, select, reference)
         cond = conditions(ds)
         r = tables["regret"]
         mean = r["mean"].stack(pair=("backend", "approximation"))
@@ -383,13 +400,13 @@ def conditions_rows(paths, select=None, reference: tuple | None = None, start=".
     return rows
 
 
-def write_conditions(paths, out, select=None, reference: tuple | None = None, files=None) -> Path:
+def write_conditions(paths, out, select=None, reference: tuple | None = None, files=None, studies=None) -> Path:
     """``ANALYSIS.md`` across several analyses (one row per condition), each linking to its own study
-    (:func:`conditions_rows`; ``files``: where the analyses are read when not at ``paths``)."""
+    (:func:`conditions_rows`; ``files``: where the analyses are read when not at ``paths``; ``studies``: them read)."""
     from bandits.files import write_text
 
     reference = reference or _reference()
-    rows = conditions_rows(paths, select, reference, start=Path(out).parent, files=files)
+    rows = conditions_rows(paths, select, reference, start=Path(out).parent, files=files, studies=studies)
     text = "\n".join(
         [
             "# The approximation study across conditions",
@@ -435,8 +452,9 @@ def write_study_pages(analyses: dict, folder) -> Path:
     from bandits.files import write_text
 
     folder = Path(folder)
-    pages = {name: write_study(path, folder / name / "ANALYSIS.md") for name, path in analyses.items()}
+    studies = {name: read_study(path) for name, path in analyses.items()}
+    pages = {name: write_study(path, folder / name / "ANALYSIS.md", study=studies[name]) for name, path in analyses.items()}
     index = folder / "index.md"
-    write_conditions([folder / name / "efe_analysis.nc" for name in pages], index, files=list(analyses.values()))
+    write_conditions([folder / name / "efe_analysis.nc" for name in pages], index, studies=list(studies.values()))
     toctree = "\n".join(["", "```{toctree}", ":hidden:", "", *[f"{name}/ANALYSIS" for name in pages], "```", ""])
     return write_text(index, "(study)=\n" + index.read_text() + toctree)

@@ -56,7 +56,7 @@ def handle_analysis(args) -> int:
         check_output_path(combined if single and args.out else path.parent / "ANALYSIS.md", what="--out")
     if not single:
         check_output_path(combined, what="--out")
-    from evaluation.approximation_study.study_report import select_pairs, write_conditions, write_study
+    from evaluation.approximation_study.study_report import read_study, select_pairs, write_conditions, write_study
 
     def names(text):
         return tuple(s.strip() for s in text.split(",") if s.strip()) if text else None
@@ -64,9 +64,10 @@ def handle_analysis(args) -> int:
     def select(ds):
         return select_pairs(ds, names(args.backends), names(args.approximations))
 
-    written = [write_study(path, combined if single and args.out else None, select=select) for path in paths]
+    studies = [read_study(path, select) for path in paths]  # each file read once, for its page and for the table across them
+    written = [write_study(path, combined if single and args.out else None, study=study) for path, study in zip(paths, studies)]
     if not single:
-        written.append(write_conditions(paths, combined, select=select))
+        written.append(write_conditions(paths, combined, studies=studies))
     print("wrote " + ", ".join(map(str, written)))
     return 0
 
