@@ -42,7 +42,7 @@ NOT_RUN = {
 TINY = {
     ("run",): {"--runs": "2", "--steps": "4"},
     ("trials",): {"--runs": "2", "--grid": "{tiny}/trials.toml"},
-    ("analyze-efe",): {"--quick": None},
+    ("analyze-efe",): {"--quick": None, "--state-steps": "3"},  # one state of --quick's two: the reference NUTS is half the work
     ("fit",): {"--warmup": "30", "--samples": "30"},
     ("scene", "synth"): {"--shape": ("300", "400")},
     ("instance", "build"): {"--sites": "4", "--site-size": ("100", "80")},
