@@ -145,7 +145,8 @@ def _one_numpydoc_template(app):
     loader = BuiltinTemplateLoader()
     loader.init(app.builder, dirs=[str(Path(docscrape_sphinx.__file__).parent / "templates")])
     template = SandboxedEnvironment(loader=loader).get_template("numpydoc_docstring.rst")
-    kinds = dict(class_doc=docscrape_sphinx.SphinxClassDoc, func_doc=docscrape_sphinx.SphinxFunctionDoc, obj_doc=docscrape_sphinx.SphinxObjDoc)
+    kinds = {"class_doc": docscrape_sphinx.SphinxClassDoc, "func_doc": docscrape_sphinx.SphinxFunctionDoc}
+    kinds["obj_doc"] = docscrape_sphinx.SphinxObjDoc
 
     def get_doc_object(obj, what=None, doc=None, config=None, builder=None):
         config = {} if config is None else config
