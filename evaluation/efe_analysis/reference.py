@@ -53,10 +53,7 @@ def reference_draws(
         )
         return draws, diverging, accept, steps, step_size
 
-    def fn(k, hist):
-        return jax.vmap(chain, in_axes=(0, None))(jax.random.split(k, config.reference_chains), hist)
-
-    return ReferenceRun(*(np.asarray(a) for a in map_states(fn, histories, key)))
+    return ReferenceRun(*(np.asarray(a) for a in map_states(chain, histories, key, repeats=config.reference_chains)))
 
 
 class Reference(NamedTuple):

@@ -76,11 +76,34 @@ def collect_states(instance, scenario, config: AnalysisConfig) -> States:
     )
 
 
-def map_states(fn, histories: History, key):
-    """``fn(key, history_of_one_arm)`` vmapped over (state, arm)."""
+def map_states(fn, histories: History, key, repeats: int = 1):
+    """``fn(key, history_of_one_arm)`` over every (state, arm): outputs with leading axes ``(S, K)``.
+
+    The (state, arm) pairs are flattened into one ``vmap``: JAX batches a ``while_loop`` (NUTS' tree building,
+    an optimiser's loop) anew at every ``vmap`` level, re-tracing its body, and a level costs more the more
+    loops it batches. Pair ``i`` (row-major) gets the ``i``-th key of ``split(key, S K)``, as the two nested
+    ``vmap`` of the first version did, and gets the same numbers (the NUTS beliefs of ``analyze-efe --quick``
+    are equal to the last bit; their program traced in 1.6-2.4 s instead of 3.7).
+
+    With ``repeats = R > 1`` (a sampler's chains), ``fn`` runs ``R`` times per pair, on the keys
+    ``split(k_i, R)``, with the pair's history copied into each lane, in the same flattened ``vmap``; the
+    outputs have leading axes ``(S, K, R)``. The reference NUTS' program so traced in 1.8-2.3 s instead of
+    about 6 (three levels: states, arms, chains sharing the history). A chain then reads its own copy of the
+    history, which rounds the potential's sums otherwise, so its draws differ from the three-level
+    version's (the same sampler and law; NUTS amplifies the last bit).
+    """
     n_states, n_arms = histories.count.shape
-    keys = jax.random.split(key, n_states * n_arms).reshape(n_states, n_arms, -1)
-    return jax.jit(jax.vmap(jax.vmap(fn)))(keys, histories)
+    pairs = n_states * n_arms
+
+    def mapped(key, histories):
+        keys = jax.random.split(key, pairs)
+        if repeats > 1:
+            keys = jax.vmap(lambda k: jax.random.split(k, repeats))(keys).reshape(pairs * repeats, *keys.shape[1:])
+        flat = jax.tree.map(lambda a: jnp.repeat(a.reshape(pairs, *a.shape[2:]), repeats, axis=0), histories)
+        lead = (n_states, n_arms) if repeats == 1 else (n_states, n_arms, repeats)
+        return jax.tree.map(lambda a: a.reshape(*lead, *a.shape[1:]), jax.vmap(fn)(keys, flat))
+
+    return jax.jit(mapped)(key, histories)
 
 
 def analysis_spec(
