@@ -309,8 +309,9 @@ class Study(NamedTuple):
 def read_study(analysis_path, select=None, reference: tuple | None = None) -> Study:
     """Open an analysis file for the study (checked to be decomposable), restrict it with ``select``, compute its tables.
 
-    Reading is most of a study's time on its committed files; :func:`write_study_pages` and ``report --analysis``
-    read each analysis once and give the result to :func:`write_study` and :func:`write_conditions`.
+    Reading and tabulating is about a third of a study page's time (the figures are the rest);
+    :func:`write_study_pages` and ``report --analysis`` read each analysis once and give the result to
+    :func:`write_study` and :func:`write_conditions`.
     """
     ds = _open_study(Path(analysis_path), select)
     return Study(ds, study_tables(ds, reference or _reference()))
