@@ -16,8 +16,8 @@
 (g) the cost of one update of a batch back-end (100 runs at once) as the
     arm's history buffer grows: what the history buckets buy;
 (h) the belief-based policies' compile seconds and run seconds per step (100 runs x 50 steps,
-    dynamic scenario): IDS and Bayes-UCB against Thompson sampling, whose posterior draws
-    are their whole difference.
+    dynamic scenario): IDS and Bayes-UCB against Thompson sampling; their posterior draws (and
+    Bayes-UCB's quantile root, :mod:`inference.conditional_quantile`) are their whole difference.
 
 ``aif-cmab bench --accuracy`` is the accuracy benchmark instead
 (:mod:`evaluation.accuracy`): every back-end's posterior against long NUTS.

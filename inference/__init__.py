@@ -49,6 +49,8 @@ _EXPORTS = {
     "sample_logits": "inference.predictive",
     "sample_outcome_probs": "inference.predictive",
     "arms_outcome_probs": "inference.predictive",
+    "arms_logit_draws": "inference.predictive",
+    "conditional_quantile": "inference.conditional_quantile",
 }
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

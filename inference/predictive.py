@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from inference.belief import LatentBelief, is_draws
+from inference.belief import GaussianBelief, LatentBelief, is_draws
 from inference.laplace_mode import OutcomeLaplace, solve_all_outcomes
 from inference.logit_space import LogitGaussian, logit_draws, moment_match, project
 from inference.outcome_integrals.base import OutcomeIntegrals, OutcomeMoments
@@ -71,12 +71,11 @@ def sample_outcome_probs(key: Array, belief, context: Array, n_samples: int) -> 
     return jax.nn.softmax(sample_logits(key, belief, context, n_samples), axis=-1)
 
 
-def arms_outcome_probs(key: Array, beliefs, contexts: Array, n_samples: int) -> Array:
-    """Joint posterior draws of ``p(o | theta_k, x_k)`` for every arm: ``(n_samples, K, F)``, arms independent.
+def arms_logit_draws(key: Array, beliefs: GaussianBelief, contexts: Array, n_samples: int) -> tuple[LogitGaussian, Array]:
+    """The arms' logit Gaussians (stacked over K) and joint draws of their logits ``(n_samples, K, F)``, arms independent.
 
-    ``beliefs`` is stacked over the K arms, ``contexts`` is (K, C). A draws
-    belief picks each arm's draws with its own key, as :func:`sample_outcome_probs`.
-    For a Gaussian belief the arms share one set of standard normal rows
+    ``beliefs`` is a Gaussian belief stacked over the K arms, ``contexts`` is
+    (K, C). The arms share one set of standard normal rows
     ``eps_0 .. eps_{M+K-2}`` (M = ``n_samples``): draw ``s`` of arm ``k`` is
 
     .. math::
@@ -92,16 +91,27 @@ def arms_outcome_probs(key: Array, beliefs, contexts: Array, n_samples: int) -> 
     independent draws per arm at the paper's sizes).
     """
     n_arms = contexts.shape[0]
-    if is_draws(beliefs):
-        keys = jax.random.split(key, n_arms)
-        return jnp.swapaxes(jax.vmap(lambda k, b, x: sample_outcome_probs(k, b, x, n_samples))(keys, beliefs, contexts), 0, 1)
-
     logits = jax.vmap(logit_gaussian)(beliefs, contexts)  # mean (K, F), chol (K, F, F)
     n_out = logits.mean.shape[-1]
     eps = jax.random.normal(key, (n_samples + n_arms - 1, n_out), logits.mean.dtype)
     shared = jnp.einsum("sg,kfg->skf", eps, logits.chol)  # every arm on every row: one product, not K small ones
     z = jnp.stack([shared[k : k + n_samples, k] for k in range(n_arms)], axis=1) + logits.mean  # arm k: rows k .. k + M - 1
-    return jax.nn.softmax(z, axis=-1)
+    return logits, z
+
+
+def arms_outcome_probs(key: Array, beliefs, contexts: Array, n_samples: int) -> Array:
+    """Joint posterior draws of ``p(o | theta_k, x_k)`` for every arm: ``(n_samples, K, F)``, arms independent.
+
+    ``beliefs`` is stacked over the K arms, ``contexts`` is (K, C). A draws
+    belief picks each arm's draws with its own key, as :func:`sample_outcome_probs`;
+    a Gaussian belief's draws are :func:`arms_logit_draws`' (shared normal
+    rows, shifted per arm).
+    """
+    n_arms = contexts.shape[0]
+    if is_draws(beliefs):
+        keys = jax.random.split(key, n_arms)
+        return jnp.swapaxes(jax.vmap(lambda k, b, x: sample_outcome_probs(k, b, x, n_samples))(keys, beliefs, contexts), 0, 1)
+    return jax.nn.softmax(arms_logit_draws(key, beliefs, contexts, n_samples)[1], axis=-1)
 
 
 def laplace_outcomes(belief, context: Array) -> OutcomeLaplace:

@@ -250,6 +250,21 @@ def test_bayes_ucb_quantile_level_and_quantiles_by_hand():
     assert int(policy.select(jax.random.PRNGKey(0), view._replace(step=jnp.asarray(19)))[0]) == 0
 
 
+def test_bayes_ucb_on_draws_is_the_empirical_quantile_of_the_back_end_s_own_draws():
+    """A draws belief (NUTS, SMC) has no Gaussian to condition: its quantile is NumPy's of its own draws' psi (all, no resampling)."""
+    from scipy.special import softmax
+
+    from bandits.policies.bayes_ucb import upper_quantiles
+    from inference import SampleBelief
+
+    draws = np.random.default_rng(0).normal(size=(2, 50, 6))  # C = 1, F = 3: theta rows (weight, bias)
+    view = _view([0, 0], [0, 0], target=2)._replace(belief=SampleBelief(jnp.asarray(draws)))
+    psi = softmax(draws[:, :, 3:], axis=-1)[:, :, 2]  # at context 0 the logits are the bias row
+    for level in (0.0, 0.5, 0.97):
+        got = upper_quantiles(jax.random.PRNGKey(0), view, jnp.asarray(level), 128)
+        np.testing.assert_allclose(got, np.quantile(psi, level, axis=1), rtol=1e-12)
+
+
 def test_joint_draws_are_independent_across_arms_with_each_arm_s_law():
     """IDS's p*(a) = P(A* = a) needs arms independent within a joint draw; the Gaussian path shares normal rows, shifted.
 
