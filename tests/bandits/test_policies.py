@@ -250,6 +250,36 @@ def test_bayes_ucb_quantile_level_and_quantiles_by_hand():
     assert int(policy.select(jax.random.PRNGKey(0), view._replace(step=jnp.asarray(19)))[0]) == 0
 
 
+def test_bayes_ucb_s_conditional_quantile_picks_the_reference_arm_more_often_than_1024_plain_draws():
+    """Four sites with correlated logits whose level-0.99 quantiles of psi are 0.934, 0.899, 0.931 and 0.902 (NumPy, 10^6 draws
+    each): over 400 keys the conditional estimate from 128 draws picks the reference's best site more often than the empirical
+    quantile of 1024 draws (measured 0.905 against 0.77)."""
+    from scipy.special import softmax
+
+    from bandits.policies.base import target_probability_draws
+    from bandits.policies.bayes_ucb import upper_quantiles
+
+    rng = np.random.default_rng(0)
+    means = np.array([[0.0, 0.3, -0.5], [0.2, 0.0, -0.2], [-0.95, 0.1, 0.0], [0.1, -0.3, 0.3]])
+    blocks = []
+    for sd in (1.2, 0.9, 1.5, 1.0):
+        a = rng.normal(size=(3, 3)) * 0.5
+        blocks.append(a @ a.T + sd**2 * np.eye(3))
+    mean, cov = np.zeros((4, 6)), np.zeros((4, 6, 6)) + 1e-9 * np.eye(6)
+    mean[:, 3:], cov[:, 3:, 3:] = means, np.asarray(blocks) + 1e-9 * np.eye(3)  # context 0: the logits are the bias row
+    level = 0.99
+    reference = [
+        np.quantile(softmax(m + rng.standard_normal((1_000_000, 3)) @ np.linalg.cholesky(c[3:, 3:]).T, axis=-1)[:, 0], level)
+        for m, c in zip(means, cov)
+    ]
+    view = _view([0] * 4, [0] * 4, belief=GaussianBelief(jnp.asarray(mean), jnp.asarray(cov)), target=0)
+    keys = jax.random.split(jax.random.PRNGKey(1), 400)
+    conditional = jax.jit(jax.vmap(lambda k: upper_quantiles(k, view, jnp.asarray(level), 128)))(keys)
+    plain = jax.jit(jax.vmap(lambda k: jnp.quantile(target_probability_draws(k, view, 1024), level, axis=0)))(keys)
+    agree = [float(np.mean(np.asarray(q).argmax(axis=1) == np.argmax(reference))) for q in (conditional, plain)]
+    assert agree[0] > agree[1] + 0.05 and agree[0] > 0.8, agree
+
+
 def test_bayes_ucb_on_draws_is_the_empirical_quantile_of_the_back_end_s_own_draws():
     """A draws belief (NUTS, SMC) has no Gaussian to condition: its quantile is NumPy's of its own draws' psi (all, no resampling)."""
     from scipy.special import softmax
