@@ -28,9 +28,10 @@ each period of a schedule). Two priors over a segment's preference:
 - ``"dirichlet"``: ``p_s ~ Dirichlet(alpha)``, any preference; ``alpha`` is
   ``concentration 1_F`` for a number, or a vector of F concentrations.
 
-``runs="each"`` gives every run of the log its own parameters (one NUTS over
-their product, whose marginals are the runs' separate posteriors: how
-recovery is checked over repeated logs); ``"joint"`` one operator for all runs.
+``runs="each"`` gives every run of the log its own parameters, each run's
+posterior by its own NUTS chains (:mod:`evaluation.logs.fit_each`; how
+recovery is checked over repeated logs); ``"joint"`` one operator for all
+runs, by one NUTS.
 """
 
 import math
@@ -43,6 +44,7 @@ import numpyro.distributions as dist
 import xarray as xr
 from numpyro.infer import MCMC, NUTS
 
+from evaluation.logs.fit_each import fit_each_run, per_run_segments, unpad_segments
 from evaluation.logs.replay import Replay
 from inference.validation import check_memory
 from models import get_model, with_precision
@@ -183,6 +185,7 @@ def fit_preferences(
         The arm model the replay used (a binary model is refused).
     num_warmup, num_samples, num_chains, seed : NUTS settings (chains vectorised).
     progress : bool
+        NumPyro's progress bar of the joint fit (``runs="each"`` is one compiled program, seconds long).
     precision : {"float64", "float32"}
 
     Returns
@@ -197,28 +200,18 @@ def fit_preferences(
     check_fit_inputs(log, replay, model, prior, concentration, runs=runs, num_chains=num_chains, num_samples=num_samples)
     segment, group, logged = segments(log["target"].values, runs)
     n_groups = int(group.max()) + 1
-    n_arms, n_labels = replay.q.shape[-2:]
-    flat = lambda a: jnp.asarray(a.reshape((-1,) + a.shape[2:]))  # noqa: E731
-    args = (flat(replay.offset()), flat(replay.q), flat(log["choice"].values.astype(np.int32)), flat(segment), jnp.asarray(group), n_groups)
-    mcmc = MCMC(
-        NUTS(choice_model),
-        num_warmup=num_warmup,
-        num_samples=num_samples,
-        num_chains=num_chains,
-        chain_method="vectorized",
-        progress_bar=progress,
-    )
     alpha = tuple(np.atleast_1d(np.asarray(concentration, float)).tolist())  # static for the jitted program
-    mcmc.run(jax.random.PRNGKey(seed), *args, prior=prior, concentration=alpha, extra_fields=("accept_prob",))
+    sizes = {"num_warmup": num_warmup, "num_samples": num_samples, "num_chains": num_chains, "seed": seed}
+    if runs == "each":
+        posterior, stats = _fit_each(log, replay, segment, prior, alpha, sizes)
+    else:
+        posterior, stats = _fit_joint(log, replay, segment, group, prior, alpha, sizes, progress)
     group_name = "run" if runs == "each" else "group"
     dims = {"gamma": [group_name], "p_target": [group_name], "target_probs": ["segment", "outcome"], "preference": ["segment", "outcome"]}
+    dims.update({name: [group_name] for name in stats if runs == "each"})  # each run's own chains
+    dims = {k: v for k, v in dims.items() if k in posterior or k in stats}
     coords = {group_name: np.arange(n_groups), "segment": np.arange(len(group)), "outcome": list(log["outcome"].values)}
-    samples = mcmc.get_samples(group_by_chain=True)
-    tree = az.from_dict(
-        {"posterior": {k: np.asarray(v) for k, v in samples.items()}, "sample_stats": _sample_stats(mcmc)},
-        dims={k: v for k, v in dims.items() if k in samples},
-        coords=coords,
-    )
+    tree = az.from_dict({"posterior": posterior, "sample_stats": stats}, dims=dims, coords=coords)
     tree.attrs.update(
         {
             "prior": prior,
@@ -233,9 +226,27 @@ def fit_preferences(
     return tree
 
 
-def _sample_stats(mcmc) -> dict:
+def _fit_joint(log, replay, segment, group, prior, alpha, sizes, progress):
+    """One NUTS over all groups' parameters (NumPyro's ``MCMC``, chains vectorised): the posterior and sample stats, chain first."""
+    flat = lambda a: jnp.asarray(a.reshape((-1,) + a.shape[2:]))  # noqa: E731
+    choices = flat(log["choice"].values.astype(np.int32))
+    args = (flat(replay.offset()), flat(replay.q), choices, flat(segment), jnp.asarray(group), int(group.max()) + 1)
+    nuts = NUTS(choice_model)
+    mcmc = MCMC(
+        nuts, num_warmup=sizes["num_warmup"], num_samples=sizes["num_samples"], num_chains=sizes["num_chains"],
+        chain_method="vectorized", progress_bar=progress,
+    )  # fmt: skip
+    mcmc.run(jax.random.PRNGKey(sizes["seed"]), *args, prior=prior, concentration=alpha, extra_fields=("accept_prob",))
     extra = mcmc.get_extra_fields(group_by_chain=True)
-    out = {"diverging": np.asarray(extra["diverging"])}
-    if "accept_prob" in extra:
-        out["acceptance_rate"] = np.asarray(extra["accept_prob"])
-    return out
+    stats = {"diverging": np.asarray(extra["diverging"]), "acceptance_rate": np.asarray(extra["accept_prob"])}
+    return {k: np.asarray(v) for k, v in mcmc.get_samples(group_by_chain=True).items()}, stats
+
+
+def _fit_each(log, replay, segment, prior, alpha, sizes):
+    """Each run by its own NUTS chains (:mod:`evaluation.logs.fit_each`): the posterior and sample stats, chain first."""
+    local, n_segments = per_run_segments(segment)
+    data = (jnp.asarray(replay.offset()), jnp.asarray(replay.q), jnp.asarray(log["choice"].values.astype(np.int32)), jnp.asarray(local))
+    samples, stats = fit_each_run(choice_model, data, n_segments, {"prior": prior, "concentration": alpha}, **sizes)
+    posterior = {name: samples[name][..., 0] for name in ("gamma", "p_target") if name in samples}  # each run's one group
+    posterior.update({name: unpad_segments(samples[name], n_segments) for name in ("target_probs", "preference") if name in samples})
+    return posterior, stats

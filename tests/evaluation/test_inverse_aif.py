@@ -47,9 +47,11 @@ def _draws(tree, name):
 def test_central_90_intervals_cover_the_truth_at_about_their_rate(fits):
     """Over 2 operators x 16 logs x 2 parameters (64 intervals), coverage of the central 90 % interval.
 
-    Measured: 0.94 (60 of 64). A Bayesian interval at a fixed truth covers at
-    about its nominal rate when the likelihood dominates; the test allows 3
-    binomial standard errors (0.9 +- 0.11) below and nothing is forced above.
+    Measured (2026-12-24): 0.80 (51 of 64) with each run's own chains; over the fits' seeds 0-3, 51-53 of
+    64, and 52-54 for one NUTS over all runs (the earlier fit): below the nominal 0.9 by about 2.5 standard
+    errors for both, so not the sampler's doing (the 60 of 64 written here before was measured on earlier code).
+    A Bayesian interval at a fixed truth covers at about its nominal rate when the likelihood dominates;
+    the test allows 3 binomial standard errors (0.9 +- 0.11) below and nothing is forced above.
     """
     covered = []
     for _, gamma, p_target, _, tree, _ in fits:
