@@ -100,3 +100,31 @@ def test_segments_follow_the_logged_target():
     assert seg[1].tolist() == [3, 3, 4, 4, 5] and group.tolist() == [0, 0, 0, 1, 1, 1]
     with pytest.raises(ValueError, match="runs must be"):
         segments(targets, "all")
+
+
+def test_each_run_s_own_chains_sample_the_joint_nuts_posterior():
+    """The per-run fit (evaluation/logs/fit_each.py) against NumPyro's MCMC over the product of the runs' posteriors, on 4 logs
+    whose runs have 1, 2, 3 and 3 segments (the first two cut and re-targeted, so the per-run segments are padded): each
+    run's posterior mean of log gamma and p_target and each segment's target probabilities agree within 4 Monte Carlo
+    standard errors, and the probabilities within 0.05."""
+    import arviz as az
+
+    from evaluation.logs.inverse_aif import _fit_each, _fit_joint
+
+    log, replay = simulate("dynamic", 20.0, 0.45)
+    log, replay = log.isel(run=slice(0, 4)), Replay(replay.q[:4], replay.ambiguity[:4], {}, replay.predicted_reward[:4])
+    targets = log["target"].values.copy()
+    targets[0, :] = targets[0, 0]  # run 0: one segment; run 1: two
+    targets[1, 40:] = targets[1, 20]
+    log = log.assign(target=(log["target"].dims, targets))
+    segment, group, _ = segments(targets, "each")
+    sizes = {"num_warmup": 200, "num_samples": 400, "num_chains": 2, "seed": 3}
+    joint, _ = _fit_joint(log, replay, segment, group, "target", (1.0,), sizes, False)
+    each, stats = _fit_each(log, replay, segment, "target", (1.0,), sizes)
+    assert each["target_probs"].shape == joint["target_probs"].shape == (2, 400, 9, F)
+    assert stats["diverging"].shape == (2, 400, 4)
+    for name, f in (("gamma", np.log), ("p_target", lambda x: x)):
+        a, b = f(joint[name]), f(each[name])  # (chain, draw, run)
+        se = [np.std(x, axis=(0, 1)) / np.sqrt(np.asarray(az.ess(x)).clip(min=1)) for x in (a, b)]
+        np.testing.assert_array_less(np.abs(a.mean((0, 1)) - b.mean((0, 1))), 4 * np.hypot(*se))
+    np.testing.assert_allclose(each["target_probs"].mean((0, 1)), joint["target_probs"].mean((0, 1)), atol=0.05)
