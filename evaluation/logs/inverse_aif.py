@@ -193,7 +193,8 @@ def fit_preferences(
     DataTree
         ``posterior`` with ``gamma`` (group), ``p_target`` (group) and
         ``target_probs`` (segment, outcome), or ``preference`` (segment,
-        outcome); ``sample_stats``; attrs with each segment's group and logged target.
+        outcome); ``sample_stats`` (``diverging``, ``acceptance_rate``; per run too for
+        ``runs="each"``, whose runs have their own chains); attrs with each segment's group and logged target.
     """
     import arviz as az
 
