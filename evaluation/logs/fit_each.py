@@ -24,12 +24,15 @@ prior; either way it changes nothing of the run's posterior, and its draws are
 dropped (:func:`unpad_segments`).
 """
 
+from collections import OrderedDict
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 from numpyro.infer.util import constrain_fn, initialize_model, potential_energy
 
 from inference.backends.nuts import run_nuts
+from inference.memo import Same, frozen, remember
 
 
 def per_run_segments(segment: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -58,27 +61,28 @@ def fit_each_run(
     samples : dict of the constrained sites and deterministics, (chain, draw, run, ...), segments padded
     stats : dict ``diverging``, ``acceptance_rate``, each (chain, draw, run)
     """
-    key = jax.random.PRNGKey(seed)
     first_run = tuple(a[0] for a in data)
-    static = (model, tuple(sorted(kwargs.items())), int(n_segments.max()), num_warmup, num_samples, num_chains)
-    samples, diverging, accept = _sampler(*static, first_run)(jax.random.split(key, data[0].shape[0]), *data)
+    sizes = (int(n_segments.max()), num_warmup, num_samples, num_chains)
+    signature = (Same(model), frozen(kwargs), *sizes, tuple((a.shape, str(a.dtype)) for a in first_run))
+    sampler = remember(_SAMPLERS, MAX_SAMPLERS, signature, lambda: _build_sampler(model, kwargs, *sizes, first_run))
+    key = jax.random.PRNGKey(seed)
+    samples, diverging, accept = sampler(jax.random.split(key, data[0].shape[0]), *data)
     chain_first = lambda a: np.moveaxis(np.asarray(a), 0, 2)  # noqa: E731  (run, chain, draw, ...) -> (chain, draw, run, ...)
     stats = {"diverging": chain_first(diverging), "acceptance_rate": chain_first(accept)}
     return {name: chain_first(v) for name, v in samples.items()}, stats
 
 
-_SAMPLERS: dict = {}
+#: The compiled samplers, by model, prior, sizes and data shapes (:func:`inference.memo.remember`).
+_SAMPLERS: OrderedDict = OrderedDict()
+MAX_SAMPLERS = 8
 
 
-def _sampler(model, kwargs_items, max_segments, num_warmup, num_samples, num_chains, first_run):
-    """The compiled ``(run keys, *data) -> (samples, diverging, accept)``, built once per model, prior and sizes in a process.
+def _build_sampler(model, kwargs, max_segments, num_warmup, num_samples, num_chains, first_run):
+    """The compiled ``(run keys, *data) -> (samples, diverging, accept)``.
 
     ``first_run`` (one run's data) gives the latent sites' shapes; its values are not kept.
     """
-    static = (model, kwargs_items, max_segments, num_warmup, num_samples, num_chains, tuple((a.shape, a.dtype) for a in first_run))
-    if static in _SAMPLERS:
-        return _SAMPLERS[static]
-    kwargs, group = dict(kwargs_items), jnp.zeros(max_segments, dtype=jnp.int32)
+    group = jnp.zeros(max_segments, dtype=jnp.int32)
     dtype = first_run[0].dtype
 
     def args(run_data):
@@ -105,8 +109,7 @@ def _sampler(model, kwargs_items, max_segments, num_warmup, num_samples, num_cha
         run_key, *run_data = inputs
         return jax.vmap(lambda k: chain(k, *run_data))(jax.random.split(run_key, num_chains))
 
-    _SAMPLERS[static] = jax.jit(lambda keys, *data: jax.lax.map(run, (keys, *data)))
-    return _SAMPLERS[static]
+    return jax.jit(lambda keys, *data: jax.lax.map(run, (keys, *data)))
 
 
 def unpad_segments(values: np.ndarray, n_segments: np.ndarray) -> np.ndarray:
