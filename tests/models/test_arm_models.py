@@ -246,7 +246,7 @@ ORACLE_BUDGET = {
     # laplace-bridge: 0.015 held for the one eps of the old fixed PRNGKey(0) at 512 draws; over init keys
     # 0, 1, 2, 100 it is 0.036-0.047 at 512 draws and 0.003-0.027 at 4096, so the test takes 4096 and 0.03.
     "laplace-batch": {"laplace": 0.065, "mc": 0.066, "unscented": 0.062, "probit": 0.066, "laplace-bridge": 0.03},
-    "nuts": {"laplace": 0.06, "mc": 0.06, "unscented": 0.06, "probit": 0.12, "laplace-bridge": 0.15},  # 100 draws: MC noise
+    "nuts": {"laplace": 0.06, "mc": 0.06, "unscented": 0.06, "probit": 0.12, "laplace-bridge": 0.15},  # 400 draws: MC noise
     "vi": {"laplace": 0.011, "mc": 0.01, "unscented": 0.012, "probit": 0.04, "laplace-bridge": 0.22},
     "smc": {"laplace": 0.02, "mc": 0.024, "unscented": 0.028, "probit": 0.065, "laplace-bridge": 0.14},
 }
@@ -255,7 +255,10 @@ ORACLE_BUDGET = {
 MEAN_BUDGET = {"laplace-batch": 0.033, "nuts": 0.05, "vi": 0.021, "smc": 0.02}
 #: The budgets of smc are for 256 particles (its default is 128, whose Monte Carlo error of the mean of p alone is
 #: about 0.012 per component here).
-ORACLE_OPTIONS = {"smc": {"num_particles": 256}}
+#: nuts takes 400 draws (its default is 100): at 100 the laplace-bridge error is Monte Carlo noise that reaches the
+#: budget (0.154 for this test's keys on a Zen 5 CPU, whose XLA code rounds differently and so moves the chains; 0.015
+#: on the machines before); at 400 it is 0.043 for this test's keys and 0.002-0.128 over eight init and update keys.
+ORACLE_OPTIONS = {"smc": {"num_particles": 256}, "nuts": {"num_samples": 400}}
 
 
 @pytest.mark.parametrize("backend", BATCH)
