@@ -50,6 +50,7 @@ _EXPORTS = {
     "sample_outcome_probs": "inference.predictive",
     "arms_outcome_probs": "inference.predictive",
     "arms_logit_draws": "inference.predictive",
+    "arms_target_draws": "inference.predictive",
     "conditional_quantile": "inference.conditional_quantile",
 }
 

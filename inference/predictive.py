@@ -99,6 +99,48 @@ def arms_logit_draws(key: Array, beliefs: GaussianBelief, contexts: Array, n_sam
     return logits, z
 
 
+def arms_target_draws(key: Array, beliefs, contexts: Array, n_samples: int, target, *, compute_dtype=jnp.float32) -> Array:
+    r"""Joint posterior draws ``(n_samples, K)`` of each arm's probability of outcome ``target``, arms independent.
+
+    With ``compute_dtype=None`` these are the draws of
+    ``arms_outcome_probs(key, beliefs, contexts, n_samples)[:, :, target]``
+    (the same normal rows, equal to round-off), at a fraction of the cost. For
+    a Gaussian belief arm ``k`` reads its window ``eps_k .. eps_{k+M-1}`` of
+    the shared normal rows (:func:`arms_logit_draws`), in the target's
+    difference space ``d = z - z_p 1 = (m - m_p 1) + (L - 1 l_p^T) eps``
+    (``l_p`` the Cholesky factor's target row):
+
+    .. math::
+
+        \psi^{(s)} = \mathrm{softmax}(z^{(s)})_p = \frac{1}{\sum_f \exp d_f^{(s)}},
+
+    whose sum is at least 1 (the term ``f = p`` is ``exp 0``), so no maximum is
+    subtracted and an overflow gives the right limit 0. Every arm is computed
+    on every row (one matrix product) and the shift per arm is taken on the
+    ``(M + K - 1, K)`` hit probabilities, not on the ``(M, K, F)`` logits,
+    whose shifted gather cost more than the product.
+
+    The normal rows, the product and the exponentials are computed in
+    ``compute_dtype``: float32 by default, which halves their cost on a CPU
+    (the policy's draws then come from another stream of the same law; each
+    ``psi`` carries a relative round-off of about 1e-6, far below the Monte
+    Carlo error of any estimate from the draws; docs/design.md, section 3), or
+    ``None`` for the belief's dtype. The result has the belief's dtype.
+    """
+    if is_draws(beliefs):
+        return arms_outcome_probs(key, beliefs, contexts, n_samples)[:, :, target]
+    n_arms = contexts.shape[0]
+    logits = jax.vmap(logit_gaussian)(beliefs, contexts)  # mean (K, F), chol (K, F, F)
+    dtype = logits.mean.dtype
+    compute = dtype if compute_dtype is None else compute_dtype
+    eps = jax.random.normal(key, (n_samples + n_arms - 1, logits.mean.shape[-1]), compute)
+    rows = (logits.chol - logits.chol[:, target, None, :]).astype(compute)  # (K, F, F): L - 1 l_p^T, the target's row zero
+    shift = (logits.mean - logits.mean[:, target, None]).astype(compute)  # (K, F): m - m_p 1
+    diffs = jnp.einsum("sg,kfg->skf", eps, rows) + shift  # every arm on every row: one product
+    psi = (1.0 / jnp.sum(jnp.exp(diffs), axis=-1)).astype(dtype)  # (M + K - 1, K)
+    return jnp.stack([psi[k : k + n_samples, k] for k in range(n_arms)], axis=1)  # arm k: rows k .. k + M - 1
+
+
 def arms_outcome_probs(key: Array, beliefs, contexts: Array, n_samples: int) -> Array:
     """Joint posterior draws of ``p(o | theta_k, x_k)`` for every arm: ``(n_samples, K, F)``, arms independent.
 

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from inference.predictive import arms_outcome_probs
+from inference.predictive import arms_target_draws
 from models import code_label_counts, code_preference
 
 
@@ -206,8 +206,9 @@ def target_probability_draws(key: Array, view: DecisionView, n_samples: int) -> 
     """Joint posterior draws of each arm's hit probability ``psi_k = p(f_p | theta_k, x_k)``: ``(n_samples, K)``.
 
     Arms are independent within each joint draw, through the shared
-    predictive interface (:func:`inference.predictive.arms_outcome_probs`,
-    whose Gaussian path reuses one set of normal rows across arms, shifted), so
-    every back-end's belief serves.
+    predictive interface (:func:`inference.predictive.arms_target_draws`: the
+    draws of :func:`inference.predictive.arms_outcome_probs` at the target, a
+    Gaussian belief's from one set of normal rows shifted per arm), so every
+    back-end's belief serves.
     """
-    return arms_outcome_probs(key, view.belief, view.contexts, n_samples)[:, :, view.target]
+    return arms_target_draws(key, view.belief, view.contexts, n_samples, view.target)

@@ -330,3 +330,46 @@ def test_joint_draws_are_independent_across_arms_with_each_arm_s_law():
         eps = (np.log(probs[..., 0] / probs[..., 1]) - mu) / sd  # (m, 2)
         np.testing.assert_allclose(eps[1:, 0], eps[:-1, 1], atol=1e-5)  # the 1e-12 jitter: sd 1e-6 in the other logit
         assert not np.any(np.isclose(eps[:, 0], eps[:, 1]))
+
+
+def test_target_draws_are_the_joint_draws_at_the_target():
+    """``arms_target_draws`` (IDS's draws): in float64 the joint draws at the target; in float32 the same law.
+
+    A paper-size Gaussian belief (K = 10 arms, C = 8, F = 14, random SPD covariances). With
+    ``compute_dtype=None`` the draws equal ``arms_outcome_probs(...)[:, :, p]`` on the same key at every target
+    (1e-10). The float32 default draws its own rows: against 2^15 float64 draws on another key, each arm's mean
+    hit probability and ``p*(a) = P(A* = a)`` agree within 4 standard errors of the difference (both Monte
+    Carlo), and each arm's 0.1 / 0.5 / 0.9 quantiles within 0.01. A draws belief takes the path of
+    ``arms_outcome_probs``; logits far enough apart that ``exp`` overflows give 0 or 1, never NaN.
+    """
+    from inference import SampleBelief, arms_outcome_probs, arms_target_draws
+
+    rng = np.random.default_rng(7)
+    k, c, f = 10, 8, 14
+    d = (c + 1) * f  # theta with its bias row
+    a = rng.normal(size=(k, d, d)) / np.sqrt(d)
+    belief = GaussianBelief(jnp.asarray(rng.normal(size=(k, d))), jnp.asarray(a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(d)))
+    contexts = jnp.asarray(rng.normal(size=(k, c)))
+    key = jax.random.PRNGKey(11)
+    joint = np.asarray(arms_outcome_probs(key, belief, contexts, 64))  # (64, K, F)
+    in64 = jax.jit(lambda t: arms_target_draws(key, belief, contexts, 64, t, compute_dtype=None))
+    for target in range(f):
+        np.testing.assert_allclose(np.asarray(in64(target)), joint[..., target], rtol=1e-10, atol=1e-300)
+    n, target = 2**15, 5
+    fast = np.asarray(arms_target_draws(jax.random.PRNGKey(12), belief, contexts, n, target))
+    assert fast.dtype == np.float64 and fast.shape == (n, k)
+    ref = np.asarray(arms_target_draws(jax.random.PRNGKey(13), belief, contexts, n, target, compute_dtype=None))
+    se = np.sqrt((fast.var(0) + ref.var(0)) / n)
+    assert np.all(np.abs(fast.mean(0) - ref.mean(0)) < 4 * se), (fast.mean(0), ref.mean(0), se)
+    p_fast, p_ref = (np.bincount(x.argmax(1), minlength=k) / n for x in (fast, ref))
+    assert np.all(np.abs(p_fast - p_ref) < 4 * np.sqrt((p_fast * (1 - p_fast) + p_ref * (1 - p_ref)) / n) + 1e-9), (p_fast, p_ref)
+    np.testing.assert_allclose(np.quantile(fast, [0.1, 0.5, 0.9], 0), np.quantile(ref, [0.1, 0.5, 0.9], 0), atol=0.01)
+    draws = SampleBelief(jnp.asarray(rng.normal(size=(k, 30, d))))
+    np.testing.assert_array_equal(
+        np.asarray(arms_target_draws(key, draws, contexts, 16, 3)), np.asarray(arms_outcome_probs(key, draws, contexts, 16))[..., 3]
+    )
+    far = GaussianBelief(jnp.asarray(np.tile([800.0, -800.0, 0.0], (2, 2))), jnp.asarray(np.tile(1e-6 * np.eye(6), (2, 1, 1))))
+    x = jnp.zeros((2, 1))  # logits (800, -800, 0): the bias row
+    for dtype in (None, jnp.float32):
+        np.testing.assert_allclose(np.asarray(arms_target_draws(key, far, x, 4, 0, compute_dtype=dtype)), 1.0)
+        np.testing.assert_array_equal(np.asarray(arms_target_draws(key, far, x, 4, 1, compute_dtype=dtype)), 0.0)
