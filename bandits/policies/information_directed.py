@@ -3,7 +3,8 @@
 The reward of arm ``a`` is a hit of the current target, with mean ``psi_a =
 p(f_p | theta_a, x_a)`` under the belief. With ``A* = argmax_k psi_k`` the
 (random) best site, from ``M`` joint posterior draws ``psi^(s)`` (arms
-independent within each draw, see ``inference.predictive.arms_outcome_probs``):
+independent within each draw; a Gaussian belief's are computed in float32,
+see ``inference.predictive.arms_target_draws``):
 
 .. math::
 
