@@ -71,6 +71,16 @@ def sample_outcome_probs(key: Array, belief, context: Array, n_samples: int) -> 
     return jax.nn.softmax(sample_logits(key, belief, context, n_samples), axis=-1)
 
 
+def _shared_rows(key: Array, n_samples: int, n_arms: int, n_out: int, dtype) -> Array:
+    """The ``M + K - 1`` standard normal rows ``(M + K - 1, F)`` that the K arms share (:func:`arms_logit_draws`)."""
+    return jax.random.normal(key, (n_samples + n_arms - 1, n_out), dtype)
+
+
+def _arm_windows(every_row: Array, n_samples: int) -> Array:
+    """``(M, K, ...)`` from ``(M + K - 1, K, ...)`` computed for every arm on every row: arm k's rows k .. k + M - 1."""
+    return jnp.stack([every_row[k : k + n_samples, k] for k in range(every_row.shape[1])], axis=1)
+
+
 def arms_logit_draws(key: Array, beliefs: GaussianBelief, contexts: Array, n_samples: int) -> tuple[LogitGaussian, Array]:
     """The arms' logit Gaussians (stacked over K) and joint draws of their logits ``(n_samples, K, F)``, arms independent.
 
@@ -90,13 +100,10 @@ def arms_logit_draws(key: Array, beliefs: GaussianBelief, contexts: Array, n_sam
     of ``K M F`` (the normal numbers were about 90 % of the cost of 1024
     independent draws per arm at the paper's sizes).
     """
-    n_arms = contexts.shape[0]
     logits = jax.vmap(logit_gaussian)(beliefs, contexts)  # mean (K, F), chol (K, F, F)
-    n_out = logits.mean.shape[-1]
-    eps = jax.random.normal(key, (n_samples + n_arms - 1, n_out), logits.mean.dtype)
+    eps = _shared_rows(key, n_samples, contexts.shape[0], logits.mean.shape[-1], logits.mean.dtype)
     shared = jnp.einsum("sg,kfg->skf", eps, logits.chol)  # every arm on every row: one product, not K small ones
-    z = jnp.stack([shared[k : k + n_samples, k] for k in range(n_arms)], axis=1) + logits.mean  # arm k: rows k .. k + M - 1
-    return logits, z
+    return logits, _arm_windows(shared, n_samples) + logits.mean
 
 
 def arms_target_draws(key: Array, beliefs, contexts: Array, n_samples: int, target, *, compute_dtype=jnp.float32) -> Array:
@@ -104,7 +111,7 @@ def arms_target_draws(key: Array, beliefs, contexts: Array, n_samples: int, targ
 
     With ``compute_dtype=None`` these are the draws of
     ``arms_outcome_probs(key, beliefs, contexts, n_samples)[:, :, target]``
-    (the same normal rows, equal to round-off), at a fraction of the cost. For
+    (the same normal rows, equal to round-off). For
     a Gaussian belief arm ``k`` reads its window ``eps_k .. eps_{k+M-1}`` of
     the shared normal rows (:func:`arms_logit_draws`), in the target's
     difference space ``d = z - z_p 1 = (m - m_p 1) + (L - 1 l_p^T) eps``
@@ -129,16 +136,15 @@ def arms_target_draws(key: Array, beliefs, contexts: Array, n_samples: int, targ
     """
     if is_draws(beliefs):
         return arms_outcome_probs(key, beliefs, contexts, n_samples)[:, :, target]
-    n_arms = contexts.shape[0]
     logits = jax.vmap(logit_gaussian)(beliefs, contexts)  # mean (K, F), chol (K, F, F)
     dtype = logits.mean.dtype
     compute = dtype if compute_dtype is None else compute_dtype
-    eps = jax.random.normal(key, (n_samples + n_arms - 1, logits.mean.shape[-1]), compute)
+    eps = _shared_rows(key, n_samples, contexts.shape[0], logits.mean.shape[-1], compute)
     rows = (logits.chol - logits.chol[:, target, None, :]).astype(compute)  # (K, F, F): L - 1 l_p^T, the target's row zero
     shift = (logits.mean - logits.mean[:, target, None]).astype(compute)  # (K, F): m - m_p 1
     diffs = jnp.einsum("sg,kfg->skf", eps, rows) + shift  # every arm on every row: one product
     psi = (1.0 / jnp.sum(jnp.exp(diffs), axis=-1)).astype(dtype)  # (M + K - 1, K)
-    return jnp.stack([psi[k : k + n_samples, k] for k in range(n_arms)], axis=1)  # arm k: rows k .. k + M - 1
+    return _arm_windows(psi, n_samples)
 
 
 def arms_outcome_probs(key: Array, beliefs, contexts: Array, n_samples: int) -> Array:

@@ -256,8 +256,8 @@ MEAN_BUDGET = {"laplace-batch": 0.033, "nuts": 0.05, "vi": 0.021, "smc": 0.02}
 #: The budgets of smc are for 256 particles (its default is 128, whose Monte Carlo error of the mean of p alone is
 #: about 0.012 per component here).
 #: nuts takes 400 draws (its default is 100): at 100 the laplace-bridge error is Monte Carlo noise that reaches the
-#: budget (0.154 for this test's keys on a Zen 5 CPU, whose XLA code rounds differently and so moves the chains; 0.015
-#: on the machines before); at 400 it is 0.043 for this test's keys and 0.002-0.128 over eight init and update keys.
+#: budget (0.154 for this test's keys on a Zen 5 CPU, whose XLA code rounds differently and so moves the chains; the
+#: machines before passed); at 400 it is 0.043 for this test's keys and 0.002-0.128 over eight init and update keys.
 ORACLE_OPTIONS = {"smc": {"num_particles": 256}, "nuts": {"num_samples": 400}}
 
 
