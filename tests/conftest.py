@@ -18,12 +18,33 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # sums its sites in the order of a set of their names, so with Python's random seed each process traces the
 # SVI back-end's programs in another order: another XLA program, never found in the persistent cache.
 os.environ.setdefault("PYTHONHASHSEED", "0")
-# Compilations persist across test runs in the user cache folder (inference.compilation_cache);
-# the default instance is built once per test session into a private cache (not ~/.cache).
+# Compilations persist across test runs in the user cache folder (inference.compilation_cache), and so does the
+# default instance the tests use: built (about 16 s on 2 cores) into a cache of the suite's own, apart from the
+# user's, and read back by later sessions (see _suite_cache_dir for what keys it).
 from inference.compilation_cache import cache_folder, enable_compilation_cache  # noqa: E402
 
+
+def _suite_cache_dir():
+    """``~/.cache/aif-cmab/test-suite/<digest>``: one folder per Python and per version of the libraries that compute
+    the default instance. Its file name already carries the fingerprint of the scene code and data
+    (:func:`bandits.scene.default.pipeline_fingerprint`), so a change to either builds a new one."""
+    import hashlib
+    import sys
+    from importlib.metadata import version
+    from pathlib import Path
+
+    libraries = ("jax", "jaxlib", "numpy", "scipy", "xarray", "netCDF4", "optax")
+    key = ";".join([sys.version] + [f"{name}={version(name)}" for name in libraries])
+    folder = Path.home() / ".cache" / "aif-cmab" / "test-suite" / hashlib.sha256(key.encode()).hexdigest()[:12]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:  # no writable home: a private folder for this session
+        return __import__("tempfile").mkdtemp(prefix="aif-cmab-cache-")
+    return folder
+
+
 os.environ.setdefault("AIF_CMAB_JAX_CACHE", str(cache_folder() or "off"))
-os.environ.setdefault("AIF_CMAB_CACHE", __import__("tempfile").mkdtemp(prefix="aif-cmab-cache-"))
+os.environ.setdefault("AIF_CMAB_CACHE", str(_suite_cache_dir()))
 # A shell without job control starts a background command (`make test &`, nohup, a script's `cmd &`) with
 # SIGINT ignored, and every process it starts inherits that: the CLI then rightly keeps ignoring Ctrl-C, and the
 # tests that interrupt a command would test the shell (four failed so, 2026-12-22). The suite's processes take
