@@ -1,4 +1,4 @@
-"""Test session set-up (float64, a private instance cache, the persistent compilation cache) and shared fixtures.
+"""Test session set-up (float64, the suite's own instance cache, the persistent compilation cache) and shared fixtures.
 
 Helpers that tests import live in ``tests/helpers`` (on the path through ``pythonpath`` in pyproject.toml).
 """
