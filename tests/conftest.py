@@ -31,11 +31,12 @@ def _suite_cache_dir():
     import hashlib
     import sys
     from importlib.metadata import version
-    from pathlib import Path
+
+    from bandits.files import cache_dir  # the user's cache folder here: AIF_CMAB_CACHE is not set
 
     libraries = ("jax", "jaxlib", "numpy", "scipy", "xarray", "netCDF4", "optax")
     key = ";".join([sys.version] + [f"{name}={version(name)}" for name in libraries])
-    folder = Path.home() / ".cache" / "aif-cmab" / "test-suite" / hashlib.sha256(key.encode()).hexdigest()[:12]
+    folder = cache_dir() / "test-suite" / hashlib.sha256(key.encode()).hexdigest()[:12]
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError:  # no writable home: a private folder for this session
@@ -44,7 +45,8 @@ def _suite_cache_dir():
 
 
 os.environ.setdefault("AIF_CMAB_JAX_CACHE", str(cache_folder() or "off"))
-os.environ.setdefault("AIF_CMAB_CACHE", str(_suite_cache_dir()))
+if "AIF_CMAB_CACHE" not in os.environ:  # the controller sets it; the workers, CLI processes and kernels inherit it
+    os.environ["AIF_CMAB_CACHE"] = str(_suite_cache_dir())
 # A shell without job control starts a background command (`make test &`, nohup, a script's `cmd &`) with
 # SIGINT ignored, and every process it starts inherits that: the CLI then rightly keeps ignoring Ctrl-C, and the
 # tests that interrupt a command would test the shell (four failed so, 2026-12-22). The suite's processes take
