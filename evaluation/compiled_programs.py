@@ -16,7 +16,10 @@ arguments of the loop, not constants in it), e.g. the paper's stationary
 settings of the initial trials. The arm beliefs are one object per set of
 arguments (:func:`inference.arms.arm_beliefs`), which makes them a key.
 
-A policy object that is neither a registered pytree nor hashable is never
+A loop built here comes from :mod:`evaluation.program_store` when an
+earlier process exported it under the same content key (then only XLA's
+compilation is left, itself from the persistent cache), and is exported there
+otherwise. A policy object that is neither a registered pytree nor hashable is never
 shared. A kept executable holds its machine code in memory mappings, which
 Linux caps per process: when the process holds more than half the cap, the
 next miss drops the older half of the loops and arm beliefs kept here, and
@@ -30,6 +33,7 @@ from collections.abc import Callable, Hashable
 
 import jax
 
+from evaluation import program_store
 from inference.memo import Same, hashable, remember
 
 #: Most compiled loops kept (least recently used dropped first); each holds an XLA executable (about 20 MB of
@@ -59,7 +63,8 @@ def compiled_loop(function: Callable, arms, policy: Hashable | None, args: tuple
     def build():
         nonlocal seconds
         start = time.perf_counter()
-        program = jax.jit(function, donate_argnums=0).lower(*args).compile()
+        stored = None if key is None else program_store.loop_key(function, arms, policy, args)
+        program = program_store.compile_loop(function, args, stored)
         seconds = time.perf_counter() - start
         return program
 

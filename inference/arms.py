@@ -150,6 +150,24 @@ def arm_beliefs(backend: str, **arguments) -> ArmBeliefs:
     return remember(_MADE, MAX_REMEMBERED, key, lambda: build_arm_beliefs(backend, **arguments))
 
 
+def construction_key(arms: ArmBeliefs):
+    """What :func:`arm_beliefs` made ``arms`` from (the model, the back-end's entry and name, the arguments), or ``None``.
+
+    ``None`` when ``arms`` was not made (or is no longer remembered) there, or
+    when its back-end's factory lives outside the four packages: its code would
+    then be known only by its name (:mod:`evaluation.program_store`, which
+    writes the rest of the key as text, refuses what it cannot name).
+    """
+    for key, made in list(_MADE.items()):
+        if made is arms:
+            entry = key[1].obj
+            factory = entry.factory if isinstance(entry.factory, str) else getattr(entry.factory, "__module__", "")
+            if factory.split(".")[0].split(":")[0] not in ("bandits", "inference", "models", "evaluation"):
+                return None
+            return key
+    return None
+
+
 def build_arm_beliefs(
     backend: str,
     *,
