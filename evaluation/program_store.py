@@ -197,7 +197,7 @@ def loop_key(function: Callable, arms, policy_key, args: tuple) -> str | None:
         _function_text_code_only(function),
         stable_text(arms_key),
         stable_text(policy_key),
-        _treedef_text(jax.tree.structure(args), frozenset()),
+        stable_text(jax.tree.structure(args)),
         repr(avals),
     )
     if None in parts:
