@@ -5,8 +5,9 @@
 # make test-fast  the suite without the tests marked slow (notebooks, long back-end runs, the bench, the wheel)
 # make lint  ruff check and ruff format --check (rules in pyproject.toml)
 # make docs  build the documentation site into docs/_build/html (notebooks at the reduced size; FULL=1 at full
-#            size), warnings as errors; notebook executions are cached in .jupyter_cache/ (unchanged sources
-#            execute nothing). make docs-serve serves it on http://127.0.0.1:8000
+#            size), warnings as errors; notebook executions are cached in the user cache folder, one cache per
+#            version of the code, libraries and environment (docs/notebook_cache.py: unchanged sources execute
+#            nothing, any change executes them again). make docs-serve serves it on http://127.0.0.1:8000
 # make analysis  the approximation study (results/study/): analyze-efe at the paper's gamma with every pair, then the
 #            paper's and the reference's back-ends with a gamma grid, at another prior scale and at another horizon,
 #            and results/study/ANALYSIS.md across the four (default sizes: 43 minutes on 2 cores, measured with a
@@ -34,7 +35,7 @@ RUNS    ?= 100
 TRIAL_RUNS ?= 20
 # A pip constraints file for the install (CI passes constraints.txt; empty: the latest versions).
 CONSTRAINTS ?=
-LINT_PATHS := bandits evaluation inference models tests
+LINT_PATHS := bandits evaluation inference models tests docs/conf.py docs/notebook_cache.py
 
 FIND_PYTHON = for p in $(PYTHON) python3.12 python3.13 python3.14 python3 $$(ls -d $$HOME/.pyenv/versions/3.1[2-9]*/bin/python3 2>/dev/null | sort -V); do \
 	  if command -v $$p >/dev/null 2>&1 && $$p -c 'import sys; sys.exit(sys.version_info < (3, 12))' >/dev/null 2>&1; then echo $$p; break; fi; \
@@ -42,12 +43,14 @@ FIND_PYTHON = for p in $(PYTHON) python3.12 python3.13 python3.14 python3 $$(ls 
 
 .PHONY: run test test-fast lint lock clean docs docs-serve analysis study-data
 
+# --no-compile: pip does not byte-compile the ~10,500 installed modules (about 35 s of the 80 s install on 2 cores);
+# Python compiles each one that is imported on its first import, once, into its __pycache__.
 $(BIN)/.installed: pyproject.toml
 	@py=$$($(FIND_PYTHON)); \
 	if [ -z "$$py" ]; then echo "error: no Python >= 3.12 found (tried python3.12, python3.13, python3.14, python3, ~/.pyenv/versions); install one or pass PYTHON=/path/to/python3.12" >&2; exit 1; fi; \
 	echo "setting up $(VENV) with $$py ($$($$py --version))"; \
-	$$py -m venv $(VENV) && $(BIN)/pip install --quiet --upgrade pip && \
-	  $(BIN)/pip install --quiet -e ".[test]" $(if $(CONSTRAINTS),-c $(CONSTRAINTS))
+	$$py -m venv $(VENV) && $(BIN)/pip install --quiet --no-compile --upgrade pip && \
+	  $(BIN)/pip install --quiet --no-compile -e ".[test]" $(if $(CONSTRAINTS),-c $(CONSTRAINTS))
 	@touch $@
 
 run: $(BIN)/.installed
@@ -87,7 +90,6 @@ test-fast: $(BIN)/.installed
 
 docs: $(BIN)/.installed
 	cd docs && AIF_CMAB_QUICK=$(if $(FULL),0,1) MPLBACKEND=module://matplotlib_inline.backend_inline \
-	  AIF_CMAB_NB_CACHE=$(CURDIR)/.jupyter_cache/$(if $(FULL),full,quick) \
 	  $(abspath $(BIN))/sphinx-build -W --keep-going -q -b html . _build/html
 	@echo "built docs/_build/html/index.html"
 

@@ -1,7 +1,8 @@
 """Sphinx configuration of the aif-cmab documentation site (``make docs``; docs/README.md says how it is built).
 
-Sphinx with MyST Markdown pages, myst-nb for the notebooks (executed through a jupyter-cache that the
-notebook tests share, so a rebuild with unchanged sources executes nothing), autodoc and numpydoc for the
+Sphinx with MyST Markdown pages, myst-nb for the notebooks (executed through a jupyter-cache in the user
+cache folder keyed by the code and the environment, ``notebook_cache.py``, so a rebuild or a fresh clone of
+unchanged sources executes nothing and any change executes them again), autodoc and numpydoc for the
 API (numpydoc's validation makes a public name without a docstring a build error), MathJax served from the
 built site (sphinx-mathjax-offline: no CDN), and the pydata theme.
 """
@@ -15,6 +16,9 @@ from pathlib import Path
 DOCS = Path(__file__).resolve().parent
 ROOT = DOCS.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(DOCS))
+
+from notebook_cache import cache_path  # noqa: E402
 
 project = "aif-cmab"
 author = "the aif-cmab developers"
@@ -32,6 +36,7 @@ extensions = [
 exclude_patterns = [
     "_build",
     "conf.py",
+    "notebook_cache.py",
     "notebooks/*.ipynb",  # the jupytext sources (notebooks/*.py) are the pages
     "notebooks/figures_*",
     "**/.ipynb_checkpoints",
@@ -45,7 +50,8 @@ suppress_warnings = ["myst.header"]  # the README's sections start at level 2 in
 # --- notebooks: the jupytext sources (py:percent) are what is read and executed -----------------------
 nb_custom_formats = {".py": ["jupytext.reads", {"fmt": "py:percent"}]}
 nb_execution_mode = os.environ.get("AIF_CMAB_NB_EXECUTION", "cache")  # "off" for a build without running them
-nb_execution_cache_path = os.environ.get("AIF_CMAB_NB_CACHE", str(ROOT / ".jupyter_cache"))
+# one jupyter-cache per version of the code, the libraries, the machine and the environment (docs/notebook_cache.py)
+nb_execution_cache_path = str(cache_path(quick=os.environ.get("AIF_CMAB_QUICK") == "1"))
 nb_execution_timeout = 1200
 nb_execution_raise_on_error = True  # a notebook that raises fails the build, naming the notebook and the cell
 nb_execution_show_tb = True

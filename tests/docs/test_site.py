@@ -2,13 +2,16 @@
 
 The build executes every notebook (at the reduced size, ``AIF_CMAB_QUICK=1``) through myst-nb's
 jupyter-cache, the one execution that ``make test`` runs: this test then reads each notebook's
-executed outputs from that cache, and a rebuild with unchanged sources executes nothing. The pages
+executed outputs from that cache. The cache is keyed by the code, the libraries, the machine and the
+environment (``docs/notebook_cache.py``), so a rebuild or a fresh clone of unchanged sources executes
+nothing and any change to them executes every notebook again. The pages
 are then served on localhost and opened in headless Chromium (Debian's package, driven by
 Playwright through its executable path); screenshots go to ``docs/_build/screenshots/``.
 """
 
 import functools
 import http.server
+import importlib.util
 import os
 import re
 import shutil
@@ -41,6 +44,14 @@ def build_site() -> subprocess.CompletedProcess:
     return subprocess.run(argv, cwd=ROOT, capture_output=True, text=True)  # hangs: the suite's timeout
 
 
+def notebook_cache_path():
+    """The jupyter-cache the quick build uses (``docs/notebook_cache.py``, with ``make docs``' environment)."""
+    spec = importlib.util.spec_from_file_location("notebook_cache", DOCS / "notebook_cache.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.cache_path(quick=True)
+
+
 def chromium_path() -> str | None:
     """Debian's Chromium, or ``$AIF_CMAB_CHROMIUM``."""
     for candidate in (os.environ.get("AIF_CMAB_CHROMIUM"), "chromium", "chromium-browser"):
@@ -62,7 +73,7 @@ def executed_notebook(path):
     """The cached execution of the notebook source ``path`` (KeyError when the build did not execute it)."""
     from jupyter_cache import get_cache
 
-    cache = get_cache(os.environ.get("AIF_CMAB_NB_CACHE", str(ROOT / ".jupyter_cache" / "quick")))
+    cache = get_cache(str(notebook_cache_path()))
     record = cache.match_cache_notebook(jupytext.read(path))
     return cache.get_cache_bundle(record.pk).nb
 
