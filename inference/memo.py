@@ -62,6 +62,16 @@ _STORES: dict[int, OrderedDict] = {}
 #: The share of the process's memory-map limit past which a miss first drops the older half of every store.
 MAP_SHARE = 0.5
 
+#: The most memory mappings taken to be added between two calls of :func:`trim_if_maps_run_short` (one build of a
+#: store, one test of the suite). Counting them reads ``/proc/self/maps``, which the kernel writes out line by line:
+#: about 50 ms at 30,000 mappings, 25 s of the suite's CPU when every call counted. A call counts only when the
+#: last count plus this many per call since could have passed its share; the mean measured is about 640 per test
+#: (44,399 after 69 tests with everything kept), so the bound leaves the cap (100 %) far from the share (50-60 %).
+MAPS_PER_CALL = 2000
+
+#: The last count of mappings (``None``: not counted yet) and the calls since.
+_LAST_COUNT = {"used": None, "calls": 0}
+
 
 @functools.cache
 def map_limit() -> int | None:
@@ -96,10 +106,22 @@ def trim_if_maps_run_short(share: float = MAP_SHARE) -> bool:
     44,399 mappings with everything kept, 12,897 with these stores emptied
     after each test, 8,350 with JAX's caches cleared too. Clearing JAX's
     caches costs later calls a new trace (the persistent cache still spares
-    the compilation), so it happens only here. Returns whether it trimmed.
+    the compilation), so it happens only here. The mappings are counted only
+    when they could have passed the share since the last count, each call
+    taken to add at most :data:`MAPS_PER_CALL`. Returns whether it trimmed.
     """
-    limit, used = map_limit(), maps_in_use()
-    if limit is None or used is None or used <= share * limit:
+    limit = map_limit()
+    if limit is None:
+        return False
+    with _LOCK:
+        last, calls = _LAST_COUNT["used"], _LAST_COUNT["calls"] + 1
+        if last is not None and last + calls * MAPS_PER_CALL <= share * limit:
+            _LAST_COUNT["calls"] = calls
+            return False  # cannot have passed the share since the last count
+    used = maps_in_use()
+    with _LOCK:
+        _LAST_COUNT.update(used=used, calls=0)
+    if used is None or used <= share * limit:
         return False
     import gc
 
@@ -111,6 +133,8 @@ def trim_if_maps_run_short(share: float = MAP_SHARE) -> bool:
                 store.popitem(last=False)
     jax.clear_caches()
     gc.collect()
+    with _LOCK:
+        _LAST_COUNT.update(used=None, calls=0)  # count again next time: the trim gave back an unknown number
     return True
 
 

@@ -137,3 +137,30 @@ def test_the_trim_gives_compiled_programs_memory_mappings_back(monkeypatch):
     after = memo.maps_in_use()
     assert held - before > 24, (before, held)
     assert after < before + (held - before) // 2, (before, held, after)
+
+
+def test_the_mappings_are_counted_only_when_they_could_have_passed_the_share(monkeypatch):
+    """Each call may add :data:`MAPS_PER_CALL` mappings: with 10,000 of a 100,000 limit in use and a 50 % share,
+    the 21st call after a count is the first that could be past 50,000 (10,000 + 21 x 2,000 = 52,000), so calls
+    1-20 count nothing; a caller with a lower limit in view counts at once, and a trim makes the next call count."""
+    import inference.memo as memo
+
+    counts = []
+
+    def count():
+        counts.append(1)
+        return 10_000
+
+    monkeypatch.setattr(memo, "maps_in_use", count)
+    monkeypatch.setattr(memo, "map_limit", lambda: 100_000)
+    monkeypatch.setattr(memo, "_LAST_COUNT", {"used": None, "calls": 0})
+    assert memo.MAPS_PER_CALL == 2000
+    assert not memo.trim_if_maps_run_short(0.5) and len(counts) == 1  # nothing counted yet: the first call counts
+    for _ in range(20):
+        assert not memo.trim_if_maps_run_short(0.5)
+    assert len(counts) == 1
+    assert not memo.trim_if_maps_run_short(0.5) and len(counts) == 2
+    assert not memo.trim_if_maps_run_short(0.6) and len(counts) == 2  # a higher share: its own, later bound
+    monkeypatch.setattr(memo, "map_limit", lambda: 15_000)
+    assert memo.trim_if_maps_run_short(0.5) and len(counts) == 3  # 10,000 + 2 x 2,000 > 7,500: counted, trimmed
+    assert not memo.trim_if_maps_run_short(0.9) and len(counts) == 4  # after a trim the next call counts
