@@ -11,6 +11,7 @@ policy of an experiment sees the same pixels and outcomes (common random
 numbers). ``psi_{k,t} = p(f_p(t) | Theta*_k, x_{k,t})`` always uses ``Theta*``.
 """
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -86,12 +87,18 @@ def draw_experiment(key: Array, env: EnvironmentArrays, targets: Array, n_runs: 
     draws do not depend on how many runs or steps are drawn beside it.
     """
     check_mode(mode)
+    return _draw_all(key, env, jnp.asarray(targets), n_runs, mode)
 
-    def one_run(run_key, env, targets):
+
+# One jitted program at module level, so JAX's in-memory cache (keyed by the function object, the static arguments
+# and the arguments' shapes) serves every later experiment of these sizes without tracing or lowering again. The
+# scene's arrays are arguments, not constants folded into the program: XLA compiles the same program for every
+# instance of these shapes (in seconds less), and the persistent cache serves them all.
+@functools.partial(jax.jit, static_argnames=("n_runs", "mode"))
+def _draw_all(key: Array, env: EnvironmentArrays, targets: Array, n_runs: int, mode: str) -> StepDraw:
+    def one_run(run_key):
         steps = jnp.arange(targets.shape[0])
         return jax.vmap(lambda t, f: draw_step(jax.random.fold_in(run_key, t), env, f, mode))(steps, targets)
 
     run_keys = jax.vmap(lambda r: jax.random.fold_in(key, r))(jnp.arange(n_runs))
-    # The scene's arrays are arguments, not constants folded into the program: XLA compiles the same
-    # program for every instance of these shapes (in seconds less), and the persistent cache serves them all.
-    return jax.jit(jax.vmap(one_run, in_axes=(0, None, None)))(run_keys, env, jnp.asarray(targets))
+    return jax.vmap(one_run)(run_keys)
