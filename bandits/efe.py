@@ -153,5 +153,13 @@ def expected_free_energy(
     if key is not None:
         key = check_key(key)
     if not batched:
-        return arm_efe(integrals, key, belief, context, log_pref)
-    return all_arms_efe(integrals, key, belief, context, log_pref)
+        return _arm_efe_program(integrals, key, belief, context, log_pref)
+    return _all_arms_efe_program(integrals, key, belief, context, log_pref)
+
+
+# expected_free_energy computes through one jitted program per approximation and sizes (the approximation is a
+# static argument: get_integrals returns the same object for the same options), not operation by operation: a
+# later call of the same sizes runs the compiled program without tracing anything (called eagerly, the vmap over
+# arms traced and dispatched every operation anew on each call). Inside a caller's jit it is inlined as usual.
+_arm_efe_program = jax.jit(arm_efe, static_argnums=0)
+_all_arms_efe_program = jax.jit(all_arms_efe, static_argnums=0)
