@@ -16,6 +16,7 @@ Hessian) to round-off; ``tests/inference/test_laplace.py`` checks it against the
 program's log density.
 """
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
@@ -71,7 +72,12 @@ def laplace_update(belief: GaussianBelief, context: Array, outcome, *, n_outcome
         n_outcomes = dim // n_coef
     check_context(context, sizes_from_dim(dim, n_outcomes))
     check_outcome(outcome, n_outcomes)
-    return _update(belief, context, jnp.asarray(outcome))
+    return _update_program(belief, context, jnp.asarray(outcome))
+
+
+# laplace_update's computation as one jitted program per sizes (called eagerly, each of its operations was
+# dispatched one by one on every call); inside a caller's jit it is inlined as usual.
+_update_program = jax.jit(_update)
 
 
 def online_laplace(spec) -> Backend:

@@ -88,8 +88,9 @@ def test_approximation_within_its_error_budget(problems, method, n_obs, record_p
     logits, refs = problems[n_obs]
     integrals = get_integrals(method, **({"n_samples": 1024} if method == "mc" else {}))
     g_err, tv = [], []
+    gaussian = jax.jit(integrals.gaussian)  # one program for the eight contexts (eagerly, each traced anew)
     for j, (lg, (q_ref, g_ref)) in enumerate(zip(logits, refs)):
-        efe = efe_from_moments(integrals.gaussian(jax.random.PRNGKey(j), lg), jnp.log(PREF))
+        efe = efe_from_moments(gaussian(jax.random.PRNGKey(j), lg), jnp.log(PREF))
         g_err.append(abs(float(efe.G) - g_ref) / g_ref)
         tv.append(0.5 * np.abs(np.asarray(efe.q) - q_ref).sum())
     record_property("worst_relative_G_error", float(max(g_err)))
