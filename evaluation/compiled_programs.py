@@ -49,22 +49,27 @@ def policy_key(policy, treedef, traced: bool) -> Hashable | None:
     return key if hashable(key) else None
 
 
-def compiled_loop(function: Callable, arms, policy: Hashable | None, args: tuple):
+def compiled_loop(function: Callable, arms, policy: Hashable | None, args: tuple, *, donate: bool = True):
     """``jax.jit(function, donate_argnums=0)`` lowered and compiled for ``args``, or the loop compiled before for the same request.
 
     Returns ``(compiled, seconds)``: the executable and the seconds spent
     tracing and compiling it now (0 when it was reused). ``policy=None``
-    (from :func:`policy_key`) compiles without remembering.
+    (from :func:`policy_key`) compiles without remembering. ``policy`` names
+    everything ``function`` closes over besides ``arms`` (the runner: the
+    policy's structure; the replay: the approximation and the target
+    policies). ``donate=False`` donates no argument (a program whose first
+    argument is not a state it returns).
     """
     avals = tuple((leaf.shape, str(leaf.dtype)) for leaf in jax.tree.leaves(args))
-    key = None if policy is None else (Same(arms), policy, jax.tree.structure(args), avals, jax.config.jax_enable_x64)
+    key = None if policy is None else (Same(arms), policy, jax.tree.structure(args), avals, jax.config.jax_enable_x64, donate)
     seconds = 0.0
 
     def build():
         nonlocal seconds
         start = time.perf_counter()
-        stored = None if key is None else program_store.loop_key(function, arms, policy, args)
-        program = program_store.compile_loop(function, args, stored)
+        named = policy if donate else ("no donation", policy)  # a donating program and one that is not differ
+        stored = None if key is None else program_store.loop_key(function, arms, named, args)
+        program = program_store.compile_loop(function, args, stored, donate=donate)
         seconds = time.perf_counter() - start
         return program
 

@@ -255,7 +255,7 @@ def write(key: str, exported, out_tree) -> None:
             warnings.warn(f"cannot keep traced loops in {path.parent} ({reason}); they are traced anew in later processes", stacklevel=3)
 
 
-def _export(function: Callable, args: tuple):
+def _export(function: Callable, args: tuple, donate: bool = True):
     """``(exported, out_tree)``: ``function`` traced for ``args`` and exported over flat lists of arrays, read back from its bytes."""
     in_tree = jax.tree.structure(args)
     out = {}
@@ -265,7 +265,7 @@ def _export(function: Callable, args: tuple):
         leaves_out, out["tree"] = jax.tree.flatten(result)
         return leaves_out
 
-    donated = tuple(range(len(jax.tree.leaves(args[0]))))
+    donated = tuple(range(len(jax.tree.leaves(args[0])))) if donate else ()
     exported = jax.export.export(jax.jit(flat, donate_argnums=donated))(*jax.tree.leaves(args))
     return jax.export.deserialize(exported.serialize()), out["tree"]
 
@@ -277,26 +277,28 @@ def _prune(base: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def compile_loop(function: Callable, args: tuple, key: str | None):
+def compile_loop(function: Callable, args: tuple, key: str | None, *, donate: bool = True):
     """``jax.jit(function, donate_argnums=0)`` compiled for ``args``: from the exported program under ``key`` when stored.
 
     On a miss the loop is traced and exported once (arguments and results as
     flat lists of arrays), written under ``key``, and compiled from its
     StableHLO as a hit would be, so both give the same program. ``key=None``
-    traces and compiles as ``jax.jit`` does.
+    traces and compiles as ``jax.jit`` does. ``donate=False`` donates nothing
+    (its key must differ from a donating loop's: :func:`evaluation.compiled_programs.compiled_loop` sees to it).
     """
+    donated = (0,) if donate else ()
     if key is None:
-        return jax.jit(function, donate_argnums=0).lower(*args).compile()
+        return jax.jit(function, donate_argnums=donated).lower(*args).compile()
     stored = read(key)
     if stored is None:
         try:
-            stored = _export(function, args)
+            stored = _export(function, args, donate)
         except Exception:  # a program jax.export cannot write (an unsupported custom call): traced as jax.jit does
-            return jax.jit(function, donate_argnums=0).lower(*args).compile()
+            return jax.jit(function, donate_argnums=donated).lower(*args).compile()
         write(key, *stored)
     exported, out_tree = stored
 
     def call(*arguments):
         return jax.tree.unflatten(out_tree, exported.call(*jax.tree.leaves(arguments)))
 
-    return jax.jit(call, donate_argnums=0).lower(*args).compile()
+    return jax.jit(call, donate_argnums=donated).lower(*args).compile()

@@ -35,6 +35,7 @@ import xarray as xr
 from bandits import steps
 from bandits.policies.base import has_action_probs, uses_truth
 from bandits.steps import AgentCarry
+from evaluation.compiled_programs import compiled_loop, policy_key
 from evaluation.runner import ExperimentConfig, initial_state_keys
 from inference.outcome_integrals import get_integrals, sample_count
 from inference.predictive import outcome_moments
@@ -124,8 +125,17 @@ def replay_log(
     dtype = jnp.zeros(()).dtype  # the precision's float
     arms = config.make_arm_beliefs(n_arms, n_features, n_labels, dtype)
     integrals = get_integrals(method, **sample_count(method, n_samples))
-    horizon = jnp.asarray(int(log.attrs.get("horizon", n_steps)), jnp.int32)
-    closed = {name: has_action_probs(p) for name, p in policies.items()}
+    names = tuple(policies)
+    closed = tuple(has_action_probs(p) for p in policies.values())
+    # As in the runner: a registered policy enters the compiled program as an argument (its hyperparameters
+    # traced), any other policy object is a constant of it; the program is then named by the policies'
+    # structures (evaluation.compiled_programs), and a later replay of the same sizes reuses it, in this
+    # process or, read back from the program store, in another.
+    flats = [jax.tree.flatten(p) for p in policies.values()]
+    traced = tuple(not (len(leaves) == 1 and leaves[0] is p) for (leaves, _), p in zip(flats, policies.values()))
+    hyper = [[jnp.asarray(leaf, dtype) for leaf in leaves] if t else [] for (leaves, _), t in zip(flats, traced)]
+    structures = tuple(policy_key(p, treedef, t) for p, (_, treedef), t in zip(policies.values(), flats, traced))
+    program = None if None in structures else ("replay", integrals, names, structures, closed, n_policy_draws)
 
     def probs_of(policy, closed_form, key, view):
         if closed_form:
@@ -133,32 +143,38 @@ def replay_log(
         chosen = jax.vmap(lambda k: policy.select(k, view)[0])(jax.random.split(key, n_policy_draws))
         return jnp.mean(jax.nn.one_hot(chosen, n_arms, dtype=dtype), axis=0)
 
-    def step(carry: AgentCarry, inputs):
-        key, contexts, arm, observed, preference, target, psi, t = inputs
-        key_moments, key_policy, key_update = jax.random.split(key, 3)
-        beliefs = arms.beliefs(carry.state)
-        view = steps.view(arms, carry, contexts, preference, target, t, horizon, psi)
-        keys = jax.random.split(key_moments, n_arms)
-        moments = jax.vmap(lambda k, b, x: outcome_moments(integrals, k, b, x))(keys, beliefs, contexts)
-        policy_keys = jax.random.split(key_policy, max(1, len(policies)))
-        probs = {name: probs_of(p, closed[name], k, view) for (name, p), k in zip(policies.items(), policy_keys)}
-        predicted = moments.q[:, view.target]
-        carry, _ = steps.observe(arms, key_update, carry, arm, contexts[arm], observed, target)
-        return carry, (moments.q, moments.ambiguity, probs, predicted)
+    def replay_runs(hyper, init_keys, run_keys, contexts, choice, observed, preference, target, psi, horizon):
+        targets = [jax.tree.unflatten(treedef, h) if t else p for (_, treedef), h, t, p in zip(flats, hyper, traced, policies.values())]
 
-    def one_run(init_key, run_key, contexts, choice, observed, preference, target, psi):
-        state = arms.init(init_key)
-        if arms.capacity is not None:  # one buffer for the whole log
-            state = arms.sized(state, arms.capacity, arms.capacity)
-        carry = AgentCarry.start(state, n_arms, n_labels, dtype)
-        t = jnp.arange(n_steps)
-        step_keys = jax.vmap(lambda s: jax.random.fold_in(run_key, s))(t)
-        _, out = jax.lax.scan(step, carry, (step_keys, contexts, choice, observed, preference, target, psi, t))
-        return out
+        def step(carry: AgentCarry, inputs):
+            key, contexts, arm, observed, preference, target, psi, t = inputs
+            key_moments, key_policy, key_update = jax.random.split(key, 3)
+            beliefs = arms.beliefs(carry.state)
+            view = steps.view(arms, carry, contexts, preference, target, t, horizon, psi)
+            keys = jax.random.split(key_moments, n_arms)
+            moments = jax.vmap(lambda k, b, x: outcome_moments(integrals, k, b, x))(keys, beliefs, contexts)
+            policy_keys = jax.random.split(key_policy, max(1, len(names)))
+            probs = {name: probs_of(p, c, k, view) for name, p, c, k in zip(names, targets, closed, policy_keys)}
+            predicted = moments.q[:, view.target]
+            carry, _ = steps.observe(arms, key_update, carry, arm, contexts[arm], observed, target)
+            return carry, (moments.q, moments.ambiguity, probs, predicted)
+
+        def one_run(init_key, run_key, contexts, choice, observed, preference, target, psi):
+            state = arms.init(init_key)
+            if arms.capacity is not None:  # one buffer for the whole log
+                state = arms.sized(state, arms.capacity, arms.capacity)
+            carry = AgentCarry.start(state, n_arms, n_labels, dtype)
+            t = jnp.arange(n_steps)
+            step_keys = jax.vmap(lambda s: jax.random.fold_in(run_key, s))(t)
+            _, out = jax.lax.scan(step, carry, (step_keys, contexts, choice, observed, preference, target, psi, t))
+            return out
+
+        return jax.vmap(one_run)(init_keys, run_keys, contexts, choice, observed, preference, target, psi)
 
     key = jax.random.PRNGKey(config.seed)
     psi = log["psi"].values if "psi" in log else np.full((n_runs, n_steps, n_arms), np.nan)
     args = (
+        hyper,
         initial_state_keys(key, n_runs),
         jax.random.split(key, n_runs),
         jnp.asarray(log["contexts"].values, dtype),
@@ -167,6 +183,8 @@ def replay_log(
         jnp.asarray(log["preference"].values, dtype),
         jnp.asarray(log["target"].values, jnp.int32),
         jnp.asarray(psi, dtype),
+        jnp.asarray(int(log.attrs.get("horizon", n_steps)), jnp.int32),
     )
-    q, ambiguity, probs, predicted = jax.jit(jax.vmap(one_run))(*args)
+    compiled, _ = compiled_loop(replay_runs, arms, program, args, donate=False)
+    q, ambiguity, probs, predicted = compiled(*args)
     return Replay(np.asarray(q), np.asarray(ambiguity), {k: np.asarray(v) for k, v in probs.items()}, np.asarray(predicted))

@@ -2,6 +2,7 @@
 and their key changes with everything the loop depends on or refuses what it cannot name."""
 
 import dataclasses
+import functools
 import os
 import warnings
 
@@ -154,3 +155,47 @@ def test_only_the_newest_code_digests_are_kept(tmp_path):
         program_store._prune(tmp_path)
     kept = sorted(p.name for p in tmp_path.iterdir())
     assert kept == [f"digest{i}" for i in range(2, program_store.KEEP_DIGESTS + 2)]
+
+
+@functools.cache
+def _simulated_log():
+    from bandits import synthetic_instance
+    from bandits.policies import ActiveInference
+    from bandits.preferences import ScheduledPreference
+    from evaluation import ExperimentConfig, run_experiment
+    from evaluation.logs import logs_from_experiment
+
+    instance = synthetic_instance(2, n_arms=3, n_features=2, n_outcomes=4, n_pixels=40)
+    preferences, targets = ScheduledPreference([1, 3], 4, period=4).table(8)
+    config = ExperimentConfig(n_runs=2, n_steps=8)
+    draws, results = run_experiment(instance, {"aif": ActiveInference(gamma=8.0)}, preferences, targets, config, progress=False)
+    return logs_from_experiment(instance, draws, results, preferences, targets)["aif"]
+
+
+def _replays(gammas):
+    """The simulated log's replays (approximation "mc", two target policies) at each AIF gamma, none remembered before."""
+    from bandits.policies import ActiveInference, EpsilonGreedy
+    from evaluation.logs.replay import replay_log
+
+    compiled_programs.clear()
+    return [
+        replay_log(_simulated_log(), method="mc", n_samples=64, policies={"aif": ActiveInference(gamma=g), "egreedy": EpsilonGreedy()})
+        for g in gammas
+    ]
+
+
+def test_a_replay_read_back_equals_one_traced_anew_and_its_hyperparameters_stay_arguments(store, monkeypatch):
+    folder, exports = store
+    monkeypatch.setenv("AIF_CMAB_JAX_CACHE", "off")
+    traced = _replays((8.0, 2.0))
+    monkeypatch.setenv("AIF_CMAB_JAX_CACHE", str(folder.parent))
+    _replays((8.0,))
+    assert len(exports) == 1 and len(_entries(folder)) == 1  # the replay's program
+    read = _replays((8.0, 2.0))  # gamma 2 was never stored: the same program, another argument
+    assert len(exports) == 1, "a program in the store was traced again"
+    for a, b in zip(traced, read):
+        for field in ("q", "ambiguity", "predicted_reward"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+        for name in a.policy_probs:
+            np.testing.assert_array_equal(a.policy_probs[name], b.policy_probs[name])
+    assert not np.array_equal(read[0].policy_probs["aif"], read[1].policy_probs["aif"])  # gamma reached the program
