@@ -20,7 +20,9 @@ An unchanged checkout then executes nothing, a fresh clone of the same code on
 the same machine reads the executions a working tree made, and any change of
 code or environment executes every notebook again. The newest
 :data:`KEEP_KEYS` keys are kept, older ones removed. ``AIF_CMAB_NB_CACHE`` names
-another folder and bypasses all of this.
+another folder and bypasses all of this. Where the user cache folder cannot be
+written, the same keyed folders go into the checkout's ``.jupyter_cache/``, said
+on stderr.
 """
 
 import functools
@@ -91,9 +93,15 @@ def cache_path(quick: bool, root: Path = ROOT, environ=None) -> Path:
     base = Path(environ.get("AIF_CMAB_CACHE") or Path.home() / ".cache" / "aif-cmab").expanduser() / "notebooks"
     key = base / execution_key(root, environ)
     path = key / ("quick" if quick else "full")
-    path.mkdir(parents=True, exist_ok=True)
-    os.utime(key)
-    keys = sorted((p for p in base.iterdir() if p.is_dir()), key=lambda p: p.stat().st_mtime, reverse=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        os.utime(key)
+        keys = sorted((p for p in base.iterdir() if p.is_dir()), key=lambda p: p.stat().st_mtime, reverse=True)
+    except OSError as err:  # no writable cache folder: the checkout's own, as a build without a key would use
+        fallback = root / ".jupyter_cache" / key.name / path.name
+        print(f"notebook cache: {base} is not usable ({err.strerror or err}); using {fallback}", file=sys.stderr)
+        fallback.mkdir(parents=True, exist_ok=True)
+        return fallback
     for old in keys[KEEP_KEYS:]:
         shutil.rmtree(old, ignore_errors=True)
     return path

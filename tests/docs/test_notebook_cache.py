@@ -79,3 +79,13 @@ def test_the_folder_is_one_per_key_and_size_and_keeps_the_newest_four(tmp_path):
     (tmp_path / "neighbour").mkdir()
     assert notebook_cache.cache_path(True, root, {**env, "AIF_CMAB_NB_CACHE": str(named)}) == named and named.is_dir()
     assert (tmp_path / "neighbour").is_dir()
+
+
+def test_an_unusable_cache_folder_falls_back_to_the_checkout_and_says_so(tmp_path, capsys):
+    root = _checkout(tmp_path)
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")  # notebooks/ would have to be made inside a file
+    path = notebook_cache.cache_path(True, root, {"AIF_CMAB_CACHE": str(blocker)})
+    key = notebook_cache.execution_key(root, {"AIF_CMAB_CACHE": str(blocker)})
+    assert path == root / ".jupyter_cache" / key / "quick" and path.is_dir()
+    assert f"{blocker / 'notebooks'} is not usable" in capsys.readouterr().err
