@@ -28,6 +28,7 @@ from models import (
     check_model,
     get_model,
     register_model,
+    unregister_model,
 )
 from models.dirichlet_arm import exact_efe
 from models.hierarchical_softmax import hierarchical_softmax
@@ -73,11 +74,14 @@ GOOD = ArmModel("test_good", _good_program, ("w",), lambda latent: latent["w"].r
 
 def test_a_new_model_registers_and_runs():
     model = register_model(GOOD, replace=True)
-    ab = arm_beliefs("laplace-batch", n_arms=2, n_features=2, n_labels=3, capacity=4, model=model)
-    state, _ = ab.update(jax.random.PRNGKey(0), ab.init(jax.random.PRNGKey(1)), 1, jnp.array([0.5, -1.0]), jnp.asarray(2))
-    assert isinstance(ab.beliefs(state), LatentBelief)
-    with pytest.raises(ValueError, match="no hyperparameter prior_scale"):
-        arm_beliefs("laplace-batch", n_arms=2, n_features=2, n_labels=3, capacity=4, model=model, model_options={"prior_scale": 2.0})
+    try:
+        ab = arm_beliefs("laplace-batch", n_arms=2, n_features=2, n_labels=3, capacity=4, model=model)
+        state, _ = ab.update(jax.random.PRNGKey(0), ab.init(jax.random.PRNGKey(1)), 1, jnp.array([0.5, -1.0]), jnp.asarray(2))
+        assert isinstance(ab.beliefs(state), LatentBelief)
+        with pytest.raises(ValueError, match="no hyperparameter prior_scale"):
+            arm_beliefs("laplace-batch", n_arms=2, n_features=2, n_labels=3, capacity=4, model=model, model_options={"prior_scale": 2.0})
+    finally:  # a later module in this worker sees the registry as a new process does (test_catalog counts it)
+        unregister_model(GOOD.name)
 
 
 @pytest.mark.parametrize("value", ["abc", float("nan"), float("inf"), True, None, [1.0, "x"]])
