@@ -32,6 +32,7 @@ from collections import OrderedDict
 from collections.abc import Callable, Hashable
 
 import jax
+import jax.numpy as jnp
 
 from evaluation import program_store
 from inference.memo import Same, hashable, remember
@@ -47,6 +48,23 @@ def policy_key(policy, treedef, traced: bool) -> Hashable | None:
     """What identifies ``policy``'s loop: its pytree structure when its hyperparameters are traced, else the object by value."""
     key = ("traced", treedef) if traced else ("constant", policy)
     return key if hashable(key) else None
+
+
+def policy_arguments(policy, dtype) -> tuple[list, object, bool]:
+    """``(hyper, treedef, traced)``: how ``policy`` enters a compiled loop.
+
+    A registered policy (a pytree) enters as an argument, its hyperparameters traced values of ``dtype``
+    (:func:`bandits.policies.base.traced_hyperparameters`); any other object is a compile-time constant
+    (``traced`` False, no arguments). :func:`policy_from_arguments` rebuilds it inside the loop.
+    """
+    leaves, treedef = jax.tree.flatten(policy)
+    traced = not (len(leaves) == 1 and leaves[0] is policy)
+    return ([jnp.asarray(leaf, dtype) for leaf in leaves] if traced else []), treedef, traced
+
+
+def policy_from_arguments(policy, treedef, traced: bool, hyper: list):
+    """The policy inside the loop: rebuilt from its traced hyperparameters, or the constant itself."""
+    return jax.tree.unflatten(treedef, hyper) if traced else policy
 
 
 def compiled_loop(function: Callable, arms, policy: Hashable | None, args: tuple, *, donate: bool = True):

@@ -37,7 +37,7 @@ from bandits.environment import EnvironmentArrays, StepDraw, check_mode, draw_ex
 from bandits.instance import BanditInstance
 from bandits.policies.base import PolicyInfo
 from bandits.steps import AgentCarry
-from evaluation.compiled_programs import compiled_loop, policy_key
+from evaluation.compiled_programs import compiled_loop, policy_arguments, policy_from_arguments, policy_key
 from inference.arms import INIT_STREAM, ArmBeliefs, arm_beliefs, check_prior
 from inference.backends import batch_backends, check_backend, keeps_history
 from inference.backends.base import info_dict
@@ -243,12 +243,10 @@ def simulate_policy(
     dtype = draws.contexts.dtype
     # A registered policy enters the compiled loop as an argument, so its hyperparameters are traced
     # (bandits.policies.base.traced_hyperparameters); any other policy object is a compile-time constant.
-    leaves, treedef = jax.tree.flatten(policy)
-    traced = not (len(leaves) == 1 and leaves[0] is policy)
-    hyper = [jnp.asarray(leaf, dtype) for leaf in leaves] if traced else []
+    hyper, treedef, traced = policy_arguments(policy, dtype)
 
     def advance(carry, hyper, run_keys, chunk_draws, chunk_prefs, chunk_targets, chunk_t, horizon):
-        step = make_step(jax.tree.unflatten(treedef, hyper) if traced else policy, arms, horizon)
+        step = make_step(policy_from_arguments(policy, treedef, traced, hyper), arms, horizon)
 
         def one_run(c, run_key, run_draws):
             keys = jax.vmap(lambda t: jax.random.fold_in(run_key, t))(chunk_t)

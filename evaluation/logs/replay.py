@@ -35,7 +35,7 @@ import xarray as xr
 from bandits import steps
 from bandits.policies.base import has_action_probs, uses_truth
 from bandits.steps import AgentCarry
-from evaluation.compiled_programs import compiled_loop, policy_key
+from evaluation.compiled_programs import compiled_loop, policy_arguments, policy_from_arguments, policy_key
 from evaluation.runner import ExperimentConfig, initial_state_keys
 from inference.outcome_integrals import get_integrals, sample_count
 from inference.predictive import outcome_moments
@@ -131,10 +131,8 @@ def replay_log(
     # traced), any other policy object is a constant of it; the program is then named by the policies'
     # structures (evaluation.compiled_programs), and a later replay of the same sizes reuses it, in this
     # process or, read back from the program store, in another.
-    flats = [jax.tree.flatten(p) for p in policies.values()]
-    traced = tuple(not (len(leaves) == 1 and leaves[0] is p) for (leaves, _), p in zip(flats, policies.values()))
-    hyper = [[jnp.asarray(leaf, dtype) for leaf in leaves] if t else [] for (leaves, _), t in zip(flats, traced)]
-    structures = tuple(policy_key(p, treedef, t) for p, (_, treedef), t in zip(policies.values(), flats, traced))
+    entered = [policy_arguments(p, dtype) for p in policies.values()]  # (hyper, treedef, traced) per policy
+    structures = tuple(policy_key(p, treedef, traced) for p, (_, treedef, traced) in zip(policies.values(), entered))
     program = None if None in structures else ("replay", integrals, names, structures, closed, n_policy_draws)
 
     def probs_of(policy, closed_form, key, view):
@@ -144,7 +142,7 @@ def replay_log(
         return jnp.mean(jax.nn.one_hot(chosen, n_arms, dtype=dtype), axis=0)
 
     def replay_runs(hyper, init_keys, run_keys, contexts, choice, observed, preference, target, psi, horizon):
-        targets = [jax.tree.unflatten(treedef, h) if t else p for (_, treedef), h, t, p in zip(flats, hyper, traced, policies.values())]
+        targets = [policy_from_arguments(p, treedef, traced, h) for p, (_, treedef, traced), h in zip(policies.values(), entered, hyper)]
 
         def step(carry: AgentCarry, inputs):
             key, contexts, arm, observed, preference, target, psi, t = inputs
@@ -174,7 +172,7 @@ def replay_log(
     key = jax.random.PRNGKey(config.seed)
     psi = log["psi"].values if "psi" in log else np.full((n_runs, n_steps, n_arms), np.nan)
     args = (
-        hyper,
+        [hyper for hyper, _, _ in entered],
         initial_state_keys(key, n_runs),
         jax.random.split(key, n_runs),
         jnp.asarray(log["contexts"].values, dtype),

@@ -1,14 +1,12 @@
 """The docs build's notebook cache is keyed by what the notebooks' outputs depend on (``docs/notebook_cache.py``)."""
 
-import importlib.util
 import os
 import shutil
 
+import helpers
 from helpers import ROOT
 
-spec = importlib.util.spec_from_file_location("notebook_cache", ROOT / "docs" / "notebook_cache.py")
-notebook_cache = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(notebook_cache)
+notebook_cache = helpers.notebook_cache()
 
 
 def _checkout(tmp_path):

@@ -11,7 +11,6 @@ Playwright through its executable path); screenshots go to ``docs/_build/screens
 
 import functools
 import http.server
-import importlib.util
 import os
 import re
 import shutil
@@ -22,6 +21,7 @@ import threading
 import jupytext
 import pytest
 
+import helpers
 from helpers import ROOT
 
 pytestmark = pytest.mark.slow
@@ -46,10 +46,7 @@ def build_site() -> subprocess.CompletedProcess:
 
 def notebook_cache_path():
     """The jupyter-cache the quick build uses (``docs/notebook_cache.py``, with ``make docs``' environment)."""
-    spec = importlib.util.spec_from_file_location("notebook_cache", DOCS / "notebook_cache.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.cache_path(quick=True)
+    return helpers.notebook_cache().cache_path(quick=True)
 
 
 def chromium_path() -> str | None:

@@ -23,6 +23,16 @@ DATA = ROOT / "tests" / "data"
 CROPS = ("ang20150420t182808_corr_v1e_img_4200-4210_70-80", "ang20140912t192359_corr_v1c_img_2580-2590_540-550")
 
 
+def notebook_cache():
+    """``docs/notebook_cache.py`` as a module (the docs folder is not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("notebook_cache", ROOT / "docs" / "notebook_cache.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def dense_laplace(neg_log_post, theta0):
     """Generic reference: mode by SciPy trust-exact (then Newton polish) on a JAX objective, covariance from jax.hessian."""
     grad, hess = jax.jit(jax.grad(neg_log_post)), jax.jit(jax.hessian(neg_log_post))
